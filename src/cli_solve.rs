@@ -3,6 +3,8 @@
 
 use crate::model::body::BodyModel;
 use crate::model::kinematics::PointSeries;
+use crate::model::recruitment::{Criterion, RecruitmentSettings};
+use crate::model::run_solve::{RunSolveSettings, solve_run};
 use crate::model::solve::{
     RunOverrides, Smoothing, SolveInput, SolveSettings, VelocityInput, input_from_run, solve,
     summary, write_outputs,
@@ -30,13 +32,52 @@ pub struct SolveArgs {
     pub out: Option<PathBuf>,
     /// Angle smoothing: none, butterworth[:HZ] (default 6 Hz), fourier[:N].
     #[arg(long, default_value = "butterworth:6")]
-    pub filter: Smoothing,
+    pub filter: String,
     /// Pixel scale for pixel kinematics (default: from the height).
     #[arg(long)]
     pub px_per_m: Option<f64>,
     /// Body file (default: assets/body/default_body.json, compiled in).
     #[arg(long)]
     pub body: Option<PathBuf>,
+    /// Keep these results apart, in RUN_DIR/results/LABEL/ (the default
+    /// results.json is left as it is).
+    #[arg(long)]
+    pub label: Option<String>,
+    /// Multiplies every muscle's strength (on top of the model's factor 2).
+    #[arg(long, default_value_t = 1.0)]
+    pub strength_scale: f64,
+    /// Recruitment criterion: minmax (default) or polynomial[:P] (P = 3).
+    #[arg(long, default_value = "minmax")]
+    pub recruitment: String,
+    /// Skip the musculoskeletal step (thrust only).
+    #[arg(long)]
+    pub no_muscles: bool,
+    /// Write each frame's recruitment problem and solution as JSON lines
+    /// (recruitment_problems.jsonl), for checking with another solver.
+    #[arg(long)]
+    pub keep_problems: bool,
+}
+
+fn read_recruitment(spec: &str) -> Result<RecruitmentSettings, String> {
+    let (kind, arg) = spec.split_once(':').unwrap_or((spec, ""));
+    let mut r = RecruitmentSettings::default();
+    match kind {
+        "minmax" | "min-max" => r.criterion = Criterion::MinMax,
+        "polynomial" | "poly" => {
+            r.criterion = Criterion::Polynomial;
+            if !arg.is_empty() {
+                r.polynomial_power = arg
+                    .parse()
+                    .ok()
+                    .filter(|p: &f64| (1.0..=100.0).contains(p))
+                    .ok_or_else(|| format!("--recruitment: power '{arg}' must be 1 to 100"))?;
+            }
+        }
+        o => {
+            return Err(format!("--recruitment '{o}': minmax or polynomial[:P]"));
+        }
+    }
+    Ok(r)
 }
 
 fn read_velocity(spec: &str) -> Result<VelocityInput, String> {
@@ -87,9 +128,48 @@ pub fn run(a: &SolveArgs) -> Result<(), String> {
         Some(p) => BodyModel::load(p).map_err(|e| e.to_string())?,
         None => BodyModel::default_model(),
     };
+    let recruitment = read_recruitment(&a.recruitment)?;
+    // A saved run without other overrides goes the way the app's queue goes.
+    let smoothing: Smoothing = a.filter.parse()?;
+    let plain = a.kinematics.is_none()
+        && a.out.is_none()
+        && a.body.is_none()
+        && a.px_per_m.is_none()
+        && a.velocity.is_none();
+    if let (Some(dir), true) = (&a.run_dir, plain) {
+        let s = RunSolveSettings {
+            label: a.label.clone(),
+            filter: a.filter.clone(),
+            strength_scale: a.strength_scale,
+            recruitment,
+            muscles: !a.no_muscles,
+            keep_problems: a.keep_problems,
+            height_m: a.height,
+            mass_kg: a.mass,
+        };
+        let done = solve_run(dir, &s, &|_, _| true).map_err(|e| e.to_string())?;
+        println!("{}", done.summary);
+        if let Some(e) = &done.db_error {
+            println!("note: the database was not updated: {e}");
+        }
+        for f in &done.files {
+            println!("wrote {}", f.display());
+        }
+        return Ok(());
+    }
+    if a.label.is_some() {
+        return Err(
+            "--label is for a run folder solved as recorded (no --out, --velocity, --body or --px-per-m)"
+                .into(),
+        );
+    }
     let settings = SolveSettings {
-        smoothing: a.filter,
+        smoothing,
         px_per_m: a.px_per_m,
+        strength_scale: a.strength_scale,
+        recruitment,
+        muscles: !a.no_muscles,
+        keep_problems: a.keep_problems,
         ..Default::default()
     };
     let (input, out_dir): (SolveInput, PathBuf) = match (&a.run_dir, &a.kinematics) {

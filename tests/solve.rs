@@ -345,3 +345,112 @@ fn solve_a_recorded_run_with_blur() {
     assert!(r["valid"].as_bool().unwrap(), "{}", r["notes"]);
     assert!(r["tracking"]["mean_confidence"].as_f64().unwrap() > 0.8);
 }
+
+/// A recorded run (sharp video) solved by default, then re-solved with
+/// twice the muscle strength under a label: both results kept, both in the
+/// database; the recruitment problems written out check by plain
+/// arithmetic (another solver's view); and min/max's scaling law holds —
+/// doubling every strength halves every feasible frame's largest activity
+/// with the same forces (the tie-break term ε = 1e-4 perturbs this by
+/// O(ε), hence 0.5 %).
+#[test]
+fn resolve_under_a_label_keeps_both_results_and_writes_checkable_problems() {
+    use poolside::run::db::{DB_FILE, Database};
+    let d = common::scratch("solve-label");
+    let session = d.join("2026-12-15_label");
+    let run = common::record(&session, &["--duration", "5", "--seed", "4"]);
+    let r = run.to_str().unwrap();
+    let (out, _) = common::ok(&["solve", r, "--keep-problems"]);
+    println!("{out}");
+    let default_bytes = std::fs::read(run.join("results.json")).unwrap();
+    let (out, _) = common::ok(&[
+        "solve",
+        r,
+        "--label",
+        "strong",
+        "--strength-scale",
+        "2",
+        "--keep-problems",
+    ]);
+    println!("{out}");
+    assert_eq!(
+        std::fs::read(run.join("results.json")).unwrap(),
+        default_bytes,
+        "the default results were overwritten"
+    );
+    let a = results(&run);
+    let strong = run.join("results").join("strong");
+    let b = results(&strong);
+    assert_eq!(b["label"], "strong");
+    assert_eq!(b["solve_settings"]["strength_scale"], 2.0);
+    let (wa, wb) = (
+        a["muscle_work_j"].as_f64().unwrap(),
+        b["muscle_work_j"].as_f64().unwrap(),
+    );
+    let (ma, mb) = (
+        a["mean_max_activity"].as_f64().unwrap(),
+        b["mean_max_activity"].as_f64().unwrap(),
+    );
+    println!("W_M {wa:.1} J vs {wb:.1} J; mean largest activity {ma:.4} vs {mb:.4}");
+    assert!((mb / ma - 0.5).abs() < 0.005, "{ma} → {mb}");
+    assert!((wb / wa - 1.0).abs() < 0.01, "{wa} → {wb}");
+    // The database holds both solves.
+    let db = Database::open(&d.join(DB_FILE)).unwrap();
+    let rows = db.results().unwrap();
+    let labels: Vec<&str> = rows.iter().map(|r| r.label.as_str()).collect();
+    assert_eq!(labels, ["", "strong"], "{rows:?}");
+    assert_eq!(rows[1].mean_max_activity, Some(mb));
+    // Every written problem checks: C f = d on feasible frames, 0 ≤ f, and
+    // the largest f/N is the reported activity; strengths doubled.
+    let lines = |dir: &std::path::Path| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(dir.join("recruitment_problems.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let (pa, pb) = (lines(&run), lines(&strong));
+    assert_eq!(pa.len(), pb.len());
+    assert!(pa.len() > 500, "{} frames", pa.len());
+    let mut worst: f64 = 0.0;
+    let mut feasible = 0;
+    for (x, y) in pa.iter().zip(&pb) {
+        let num = |v: &serde_json::Value| v.as_f64().unwrap();
+        let arr =
+            |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(num).collect() };
+        let c: Vec<Vec<f64>> = x["problem"]["moment_arms_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(arr)
+            .collect();
+        let n = arr(&x["problem"]["strengths_n"]);
+        let dm = arr(&x["problem"]["joint_moments_nm"]);
+        let f = arr(&x["outcome"]["forces_n"]);
+        let n2 = arr(&y["problem"]["strengths_n"]);
+        for (a, b) in n.iter().zip(&n2) {
+            assert!((b / a - 2.0).abs() < 1e-9);
+        }
+        assert!(f.iter().all(|&v| v >= -1e-9));
+        let beta = f.iter().zip(&n).map(|(f, n)| f / n).fold(0.0, f64::max);
+        assert!((beta - num(&x["outcome"]["max_activity"])).abs() < 1e-9);
+        if x["outcome"]["status"]["kind"] == "feasible" {
+            feasible += 1;
+            for (row, d) in c.iter().zip(&dm) {
+                let m: f64 = row.iter().zip(&f).map(|(r, f)| r * f).sum();
+                worst = worst.max((m - d).abs());
+            }
+        }
+    }
+    println!(
+        "{} problems, {feasible} feasible; worst |C f − d| {worst:.2e} N·m",
+        pa.len()
+    );
+    assert!(feasible > 0);
+    assert!(worst < 1e-6, "{worst}");
+    // A label that could leave the run folder is refused in plain words.
+    let o = common::poolside(&["solve", r, "--label", "../x"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("label '../x'"));
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -1,6 +1,7 @@
 //! Models: kinematics from points, the body's depth profile, Lighthill
 //! elongated-body thrust, the solver chain, the digitiser's data, muscle
-//! recruitment (musculoskeletal next).
+//! recruitment, the musculoskeletal model, solving saved runs and the
+//! background solver queue.
 
 pub mod body;
 pub mod digitise;
@@ -9,4 +10,5 @@ pub mod lighthill;
 pub mod musculoskeletal;
 pub mod queue;
 pub mod recruitment;
+pub mod run_solve;
 pub mod solve;

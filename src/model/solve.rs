@@ -27,6 +27,10 @@ use thiserror::Error;
 pub const RESULTS_SCHEMA: &str = "poolside.results";
 pub const RESULTS_VERSION: u32 = 1;
 pub const RESULTS_FILE: &str = "results.json";
+/// Muscle-step series per sample (see [`muscle_series_csv`]).
+pub const MUSCLES_FILE: &str = "muscles.csv";
+/// One JSON recruitment problem and its solution per line, when kept.
+pub const PROBLEMS_FILE: &str = "recruitment_problems.jsonl";
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SolveError {
@@ -36,6 +40,8 @@ pub enum SolveError {
     Lighthill(#[from] LighthillError),
     #[error("{0}")]
     Input(String),
+    #[error("cancelled")]
+    Cancelled,
 }
 
 /// The swimming speed: constant or a measured series (tow-line encoder).
@@ -151,6 +157,11 @@ pub struct SolveSettings {
     pub muscles: bool,
     /// Multiplies the model's muscle strengths (on top of its factor 2).
     pub strength_scale: f64,
+    /// Muscle recruitment criterion and solver settings.
+    pub recruitment: crate::model::recruitment::RecruitmentSettings,
+    /// Keep each frame's recruitment problem and solution, written out as
+    /// `recruitment_problems.jsonl` for checking by other solvers.
+    pub keep_problems: bool,
 }
 
 impl Default for SolveSettings {
@@ -164,6 +175,8 @@ impl Default for SolveSettings {
             resample_hz: 500.0,
             muscles: true,
             strength_scale: 1.0,
+            recruitment: Default::default(),
+            keep_problems: false,
         }
     }
 }
@@ -329,7 +342,12 @@ fn run_muscles(
         ];
         loads.extend(hydro_point_loads(&model, body_seg, &lh.t_s, &parts, centre));
     }
-    solve_muscles(&model, &motion, &loads, &MusculoSettings::default()).map_err(|e| e.to_string())
+    let ms = MusculoSettings {
+        recruitment: input.settings.recruitment.clone(),
+        keep_problems: input.settings.keep_problems,
+        ..Default::default()
+    };
+    solve_muscles(&model, &motion, &loads, &ms).map_err(|e| e.to_string())
 }
 
 struct Stopwatch {
@@ -920,7 +938,9 @@ impl SolveOutput {
 
 /// Writes `results.json` and the series into `dir`: `thrust.csv`,
 /// `segment_forces.csv`, `joint_angles.csv`, `kinematics.csv` (the points
-/// used, metres), `kicks.csv`. Returns the paths.
+/// used, metres), `kicks.csv`; with the muscle step `muscles.csv`,
+/// `muscle_forces.csv` and, when kept, `recruitment_problems.jsonl`.
+/// Returns the paths.
 pub fn write_outputs(dir: &Path, out: &SolveOutput) -> Result<Vec<PathBuf>, String> {
     use std::fmt::Write as _;
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -1015,9 +1035,68 @@ pub fn write_outputs(dir: &Path, out: &SolveOutput) -> Result<Vec<PathBuf>, Stri
         );
     }
     put("kicks.csv", s)?;
+    if let Some(m) = &out.muscles {
+        put(MUSCLES_FILE, muscle_series_csv(m))?;
+        let mut s = String::from("t_s");
+        for n in &m.muscle_names {
+            let _ = write!(s, ",{n}_force_n,{n}_activity");
+        }
+        s.push('\n');
+        for k in 0..m.t_s.len() {
+            let _ = write!(s, "{:.5}", m.t_s[k]);
+            for i in 0..m.muscle_names.len() {
+                let _ = write!(
+                    s,
+                    ",{:.3},{:.5}",
+                    m.muscle_force_n[i][k], m.muscle_activity[i][k]
+                );
+            }
+            s.push('\n');
+        }
+        put("muscle_forces.csv", s)?;
+        if !m.problems.is_empty() {
+            let mut s = m.problems.join("\n");
+            s.push('\n');
+            put(PROBLEMS_FILE, s)?;
+        }
+    }
     let json = serde_json::to_string_pretty(&out.results_json()).map_err(|e| e.to_string())?;
     put(RESULTS_FILE, json)?;
     Ok(written)
+}
+
+/// Per sample of the muscle step: largest activity, muscle power, joint
+/// moments, the root's residual and the unmet moment of frames the muscles
+/// could not balance (0 where balanced).
+pub fn muscle_series_csv(m: &crate::model::musculoskeletal::MusculoResult) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::from("t_s,max_activity,muscle_power_w");
+    for j in &m.joint_names {
+        let _ = write!(s, ",{j}_moment_nm");
+    }
+    s.push_str(",residual_fx_n,residual_fz_n,residual_moment_nm,unmet_moment_nm\n");
+    let mut unmet = vec![0.0; m.t_s.len()];
+    for &(k, u) in &m.infeasible {
+        if let Some(x) = unmet.get_mut(k) {
+            *x = u;
+        }
+    }
+    for k in 0..m.t_s.len() {
+        let _ = write!(
+            s,
+            "{:.5},{:.5},{:.3}",
+            m.t_s[k], m.max_activity[k], m.muscle_power_w[k]
+        );
+        for j in 0..m.joint_names.len() {
+            let _ = write!(s, ",{:.4}", m.joint_moment_nm[j][k]);
+        }
+        let _ = writeln!(
+            s,
+            ",{:.4},{:.4},{:.4},{:.4}",
+            m.residual_force_n[k][0], m.residual_force_n[k][1], m.residual_moment_nm[k], unmet[k]
+        );
+    }
+    s
 }
 
 /// A short human summary.
@@ -1071,6 +1150,16 @@ pub struct RunOverrides {
 /// velocity from `signals.csv`, height and mass from the overrides or the
 /// simulation config in `run.json`.
 pub fn input_from_run(dir: &Path, o: &RunOverrides) -> Result<SolveInput, SolveError> {
+    input_from_run_with(dir, o, &|_, _| true)
+}
+
+/// [`input_from_run`] reporting (frames tracked, frames to track) to
+/// `progress`, which returns false to cancel.
+pub fn input_from_run_with(
+    dir: &Path,
+    o: &RunOverrides,
+    progress: &(dyn Fn(usize, usize) -> bool + Sync),
+) -> Result<SolveInput, SolveError> {
     use crate::run::store::{RunMeta, Signals, read_video_frames};
     use crate::video::avi::AviReader;
     use crate::video::tracking::{TrackerSettings, detect, track};
@@ -1135,8 +1224,10 @@ pub fn input_from_run(dir: &Path, o: &RunOverrides) -> Result<SolveInput, SolveE
         ));
         l
     };
-    let mut reader = AviReader::open(&dir.join(&video_file)).map_err(|e| err(e.to_string()))?;
+    let video_path = dir.join(&video_file);
+    let reader = AviReader::open(&video_path).map_err(|e| err(e.to_string()))?;
     let n = reader.frame_count().min(frame_rows.len());
+    drop(reader);
     let (v0, v1) = (signals.t_s[0], signals.t_s[signals.t_s.len() - 1]);
     let tracker = o.tracker.clone().unwrap_or_else(|| TrackerSettings {
         elbow_ratio: o
@@ -1146,24 +1237,74 @@ pub fn input_from_run(dir: &Path, o: &RunOverrides) -> Result<SolveInput, SolveE
         ..Default::default()
     });
     let t_track = Instant::now();
-    let mut det = Vec::new();
-    let mut times = Vec::new();
-    let mut decode_failures = 0usize;
+    // The frames inside the velocity record, at mid-exposure on the DAQ clock.
+    let mut todo: Vec<(usize, f64)> = Vec::new();
     for (i, row) in frame_rows.iter().enumerate().take(n) {
-        // Mid-exposure on the DAQ clock.
         let t = row.2 - offset_s - 0.5 / fps;
-        if t < v0 || t > v1 {
+        if t < v0 || t > v1 || todo.last().is_some_and(|&(_, p)| t <= p) {
             continue;
         }
-        if times.last().is_some_and(|&p| t <= p) {
-            continue;
-        }
-        match reader.decode(i) {
-            Ok(img) => {
-                det.push(detect(&img, &tracker));
-                times.push(t);
+        todo.push((i, t));
+    }
+    // Decoding and detection are per frame and independent: split over the
+    // cores (each worker with its own reader); assignment is sequential.
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, 4)
+        .min(todo.len().max(1));
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let chunk = todo.len().div_ceil(workers).max(1);
+    type Detected = Vec<(f64, Option<crate::video::tracking::Detection>)>;
+    let parts: Vec<Result<Detected, String>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = todo
+            .chunks(chunk)
+            .map(|part| {
+                let (tracker, video_path, done, stop) = (&tracker, &video_path, &done, &stop);
+                sc.spawn(move || -> Result<Detected, String> {
+                    let mut reader = AviReader::open(video_path).map_err(|e| e.to_string())?;
+                    let mut out = Vec::with_capacity(part.len());
+                    for &(i, t) in part {
+                        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                            break;
+                        }
+                        out.push((t, reader.decode(i).ok().map(|img| detect(&img, tracker))));
+                        done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    }
+                    Ok(out)
+                })
+            })
+            .collect();
+        // This thread reports progress and relays cancellation.
+        while handles.iter().any(|h| !h.is_finished()) {
+            if !progress(done.load(std::sync::atomic::Ordering::Relaxed), todo.len()) {
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
             }
-            Err(_) => decode_failures += 1,
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err("a tracking worker failed".into()))
+            })
+            .collect()
+    });
+    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+        return Err(SolveError::Cancelled);
+    }
+    let mut det = Vec::with_capacity(todo.len());
+    let mut times = Vec::with_capacity(todo.len());
+    let mut decode_failures = 0usize;
+    for part in parts {
+        for (t, d) in part.map_err(err)? {
+            match d {
+                Some(d) => {
+                    det.push(d);
+                    times.push(t);
+                }
+                None => decode_failures += 1,
+            }
         }
     }
     if decode_failures > 0 {

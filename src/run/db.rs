@@ -8,6 +8,60 @@ use std::path::Path;
 
 pub const DB_FILE: &str = "poolside.sqlite";
 
+/// One solve's headline figures (from its `results.json`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ResultRow {
+    pub session: String,
+    pub run_id: String,
+    /// "" for the default solve.
+    pub label: String,
+    /// The folder holding its results.json.
+    pub folder: String,
+    pub solved_wall: String,
+    pub valid: bool,
+    pub mean_thrust_n: Option<f64>,
+    pub peak_thrust_n: Option<f64>,
+    pub work_out_j: Option<f64>,
+    pub muscle_work_j: Option<f64>,
+    pub propulsive_efficiency: Option<f64>,
+    pub strouhal: Option<f64>,
+    pub kick_frequency_hz: Option<f64>,
+    pub kick_amplitude_m: Option<f64>,
+    pub mean_max_activity: Option<f64>,
+    pub cost_of_transport_j_per_m: Option<f64>,
+}
+
+impl ResultRow {
+    /// The row for a results.json value.
+    pub fn from_results(
+        session: &str,
+        run_id: &str,
+        label: &str,
+        folder: &Path,
+        v: &serde_json::Value,
+    ) -> Self {
+        let f = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+        Self {
+            session: session.into(),
+            run_id: run_id.into(),
+            label: label.into(),
+            folder: folder.to_string_lossy().into_owned(),
+            solved_wall: chrono::Local::now().to_rfc3339(),
+            valid: v.get("valid").and_then(serde_json::Value::as_bool) == Some(true),
+            mean_thrust_n: f("mean_thrust_n"),
+            peak_thrust_n: f("peak_thrust_n"),
+            work_out_j: f("work_out_j"),
+            muscle_work_j: f("muscle_work_j"),
+            propulsive_efficiency: f("propulsive_efficiency"),
+            strouhal: f("strouhal"),
+            kick_frequency_hz: f("kick_frequency_hz"),
+            kick_amplitude_m: f("kick_amplitude_m"),
+            mean_max_activity: f("mean_max_activity"),
+            cost_of_transport_j_per_m: f("cost_of_transport_j_per_m"),
+        }
+    }
+}
+
 pub struct Database {
     conn: Connection,
 }
@@ -52,7 +106,25 @@ impl Database {
                  mean_force_n REAL,
                  description TEXT NOT NULL,
                  comments TEXT NOT NULL,
-                 PRIMARY KEY (session, run_id));",
+                 PRIMARY KEY (session, run_id));
+             CREATE TABLE IF NOT EXISTS results (
+                 session TEXT NOT NULL,
+                 run_id TEXT NOT NULL,
+                 label TEXT NOT NULL,
+                 folder TEXT NOT NULL,
+                 solved_wall TEXT NOT NULL,
+                 valid INTEGER NOT NULL,
+                 mean_thrust_n REAL,
+                 peak_thrust_n REAL,
+                 work_out_j REAL,
+                 muscle_work_j REAL,
+                 propulsive_efficiency REAL,
+                 strouhal REAL,
+                 kick_frequency_hz REAL,
+                 kick_amplitude_m REAL,
+                 mean_max_activity REAL,
+                 cost_of_transport_j_per_m REAL,
+                 PRIMARY KEY (session, run_id, label));",
         )
         .map_err(|e| format!("{}: {e}", path.display()))?;
         Ok(Self { conn })
@@ -111,6 +183,68 @@ impl Database {
         Ok(())
     }
 
+    /// Records one solve's headline figures (`label` "" for the default
+    /// solve), replacing an earlier solve with the same label.
+    pub fn record_result(&self, r: &ResultRow) -> Result<(), String> {
+        self.conn
+            .execute(
+                "INSERT OR REPLACE INTO results VALUES
+                 (?1,?2,?3,?4,?5,?6,?7,?8,?9,?10,?11,?12,?13,?14,?15,?16)",
+                params![
+                    r.session,
+                    r.run_id,
+                    r.label,
+                    r.folder,
+                    r.solved_wall,
+                    r.valid,
+                    r.mean_thrust_n,
+                    r.peak_thrust_n,
+                    r.work_out_j,
+                    r.muscle_work_j,
+                    r.propulsive_efficiency,
+                    r.strouhal,
+                    r.kick_frequency_hz,
+                    r.kick_amplitude_m,
+                    r.mean_max_activity,
+                    r.cost_of_transport_j_per_m
+                ],
+            )
+            .map_err(|e| e.to_string())?;
+        Ok(())
+    }
+
+    /// Every recorded solve, by session, run and label.
+    pub fn results(&self) -> Result<Vec<ResultRow>, String> {
+        let mut st = self
+            .conn
+            .prepare("SELECT * FROM results ORDER BY session, run_id, label")
+            .map_err(|e| e.to_string())?;
+        let rows = st
+            .query_map([], |r| {
+                Ok(ResultRow {
+                    session: r.get(0)?,
+                    run_id: r.get(1)?,
+                    label: r.get(2)?,
+                    folder: r.get(3)?,
+                    solved_wall: r.get(4)?,
+                    valid: r.get(5)?,
+                    mean_thrust_n: r.get(6)?,
+                    peak_thrust_n: r.get(7)?,
+                    work_out_j: r.get(8)?,
+                    muscle_work_j: r.get(9)?,
+                    propulsive_efficiency: r.get(10)?,
+                    strouhal: r.get(11)?,
+                    kick_frequency_hz: r.get(12)?,
+                    kick_amplitude_m: r.get(13)?,
+                    mean_max_activity: r.get(14)?,
+                    cost_of_transport_j_per_m: r.get(15)?,
+                })
+            })
+            .map_err(|e| e.to_string())?;
+        rows.collect::<Result<Vec<_>, _>>()
+            .map_err(|e| e.to_string())
+    }
+
     pub fn runs(&self) -> Result<Vec<RunRow>, String> {
         let mut st = self
             .conn
@@ -166,6 +300,28 @@ mod tests {
         assert_eq!(rows.len(), 1);
         assert_eq!(rows[0].status, "complete");
         assert_eq!(rows[0].mean_velocity_m_s, Some(1.9));
+        let v = serde_json::json!({"valid": true, "mean_thrust_n": 99.1, "muscle_work_j": null});
+        let r = ResultRow::from_results("2026-12-14_x", "r1", "", &d.join("r1"), &v);
+        db.record_result(&r).unwrap();
+        let strong = ResultRow {
+            label: "strong".into(),
+            mean_thrust_n: Some(98.0),
+            ..r.clone()
+        };
+        db.record_result(&strong).unwrap();
+        // Re-solving a label replaces its row; other labels stay.
+        db.record_result(&ResultRow {
+            mean_thrust_n: Some(100.0),
+            ..r.clone()
+        })
+        .unwrap();
+        let res = db.results().unwrap();
+        assert_eq!(res.len(), 2);
+        assert_eq!(res[0].label, "");
+        assert_eq!(res[0].mean_thrust_n, Some(100.0));
+        assert_eq!(res[0].muscle_work_j, None);
+        assert!(res[0].valid);
+        assert_eq!(res[1].mean_thrust_n, Some(98.0));
         std::fs::remove_dir_all(&d).unwrap();
     }
 }

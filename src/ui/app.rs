@@ -75,6 +75,11 @@ pub struct App {
     mean_job: Option<Job<Result<MeanWindow, String>>>,
     pub timing: FrameTimes,
     pub walkthrough: Option<Walkthrough>,
+    /// The background solver (live resource, not saved).
+    pub solver: Option<crate::model::queue::SolverQueue>,
+    pub solves: Vec<super::solver::SolveTask>,
+    /// When the last Stop was pressed (the auto solve counts from it).
+    pub stop_pressed: Option<Instant>,
     ctx: egui::Context,
 }
 
@@ -107,6 +112,9 @@ impl App {
             mean_job: None,
             timing: FrameTimes::default(),
             walkthrough: None,
+            solver: Some(super::solver::new_queue()),
+            solves: Vec::new(),
+            stop_pressed: None,
             ctx: ctx.clone(),
         };
         if start_rig {
@@ -148,6 +156,10 @@ impl App {
             session: self.settings.session_dir(),
         };
         self.rig = Some(Rig::spawn(cfg, Arc::new(move || ctx.request_repaint())));
+    }
+
+    pub fn ctx(&self) -> &egui::Context {
+        &self.ctx
     }
 
     pub fn rig_ready(&self) -> bool {
@@ -230,6 +242,14 @@ impl App {
                     let d = dir.clone();
                     self.last_run_job =
                         Some(Job::spawn("open last run", &self.ctx, move || load_run(&d)));
+                    if self.settings.auto_solve {
+                        let since = self.stop_pressed.take().unwrap_or_else(Instant::now);
+                        let s = crate::model::run_solve::RunSolveSettings {
+                            label: None,
+                            ..self.settings.solve.clone()
+                        };
+                        super::solver::submit(self, dir.clone(), s, since);
+                    }
                     self.feedback.open(dir, &self.ctx);
                     let root = self.settings.data_root.clone();
                     self.browser.rescan(&root, &self.ctx);
@@ -258,6 +278,7 @@ impl App {
             Some(Err(e)) => self.error(e),
             None => {}
         }
+        super::solver::poll_events(self);
         match poll_job(&mut self.mean_job) {
             Some(Ok(w)) => self.info(format!(
                 "mean window {:.2}–{:.2} s saved: {:.3} ± {:.3} m/s, {} peaks, {} troughs",
@@ -279,7 +300,7 @@ impl App {
         let ctx = ui.ctx().clone();
         self.rig_events();
         // Runs open in the background whichever tab is up.
-        self.feedback.poll();
+        self.feedback.poll(&ctx);
         let root = self.settings.data_root.clone();
         self.browser.poll(&root, &ctx);
         if self.walkthrough.is_some() {
@@ -317,7 +338,12 @@ impl App {
             Tab::Browser => browser::show(ui, self),
         });
         athlete::show_viewport(&ctx, self);
-        if self.recording() || self.run_state == RunState::Countdown || self.busy.is_some() {
+        let solving = self.solves.iter().any(|t| t.active());
+        if self.recording()
+            || self.run_state == RunState::Countdown
+            || self.busy.is_some()
+            || solving
+        {
             ctx.request_repaint();
         } else {
             ctx.request_repaint_after(Duration::from_millis(250));
@@ -378,6 +404,13 @@ impl eframe::App for App {
         eprintln!("{}", self.report_timing());
         // Stops a recording cleanly and the devices.
         self.rig = None;
+        // Queued solves are dropped; a running one finishes its run.
+        if let Some(q) = self.solver.take() {
+            for t in self.solves.iter().filter(|t| t.active()) {
+                q.cancel(t.job);
+            }
+            q.shutdown();
+        }
     }
 }
 

@@ -4,7 +4,7 @@
 //! velocity; otherwise the run on the feedback screen at its cursor.
 
 use super::app::App;
-use super::traces::VELOCITY_COLOR;
+use super::traces::{THRUST_COLOR, VELOCITY_COLOR};
 use crate::run::state::RunState;
 use eframe::egui;
 use egui_plot::{Line, Plot, PlotPoints, VLine};
@@ -86,6 +86,27 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
             big(ui, "mean (m/s)", f(r.meta.summary.mean_velocity_m_s, 2));
             big(ui, "max (m/s)", f(r.meta.summary.max_velocity_m_s, 2));
             big(ui, "distance (m)", f(r.distance_at(c), 1));
+            let res = app.feedback.results.current().map(|s| &s.results);
+            let g = |k: &str| {
+                res.and_then(|v| v.get(k))
+                    .and_then(serde_json::Value::as_f64)
+            };
+            if res.is_some() {
+                big(ui, "mean thrust (N)", f(g("mean_thrust_n"), 0));
+                big(
+                    ui,
+                    "efficiency (%)",
+                    f(g("propulsive_efficiency").map(|x| 100.0 * x), 1),
+                );
+            } else if app.solves.iter().any(|t| t.active() && t.run_dir == r.dir) {
+                ui.vertical(|ui| {
+                    ui.label(egui::RichText::new("thrust and efficiency").size(18.0));
+                    ui.horizontal(|ui| {
+                        ui.spinner();
+                        ui.label(egui::RichText::new("solving…").size(28.0));
+                    });
+                });
+            }
         }
     });
     let avail = ui.available_size();
@@ -108,8 +129,18 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
     } else {
         ui.allocate_space(egui::vec2(avail.x, video_h));
     }
+    let series = if live {
+        None
+    } else {
+        app.feedback.results.series.clone()
+    };
+    let plot_h = if series.is_some() {
+        ui.available_height() / 2.0 - 4.0
+    } else {
+        ui.available_height() - 4.0
+    };
     let plot = Plot::new("athlete-velocity")
-        .height(ui.available_height() - 4.0)
+        .height(plot_h)
         .x_axis_label("time (s)")
         .y_axis_label("velocity (m/s)")
         .allow_drag(false)
@@ -140,5 +171,29 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
                     .width(3.0),
             );
         });
+        if let Some(sr) = &series {
+            let pts = super::rundata::decimate(&sr.thrust_t_s, &sr.thrust_n, a, b, 1000);
+            Plot::new("athlete-thrust")
+                .height(ui.available_height() - 4.0)
+                .x_axis_label("time (s)")
+                .y_axis_label("thrust (N)")
+                .include_x(a)
+                .include_x(b)
+                .allow_drag(false)
+                .allow_zoom(false)
+                .allow_scroll(false)
+                .show(ui, |p| {
+                    p.line(
+                        Line::new("thrust", PlotPoints::from(pts))
+                            .color(THRUST_COLOR)
+                            .width(3.0),
+                    );
+                    p.vline(
+                        VLine::new("now", c)
+                            .color(egui::Color32::from_rgb(200, 0, 120))
+                            .width(3.0),
+                    );
+                });
+        }
     }
 }

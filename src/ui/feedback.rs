@@ -29,6 +29,8 @@ pub struct FeedbackState {
     pub export: Option<Job<Result<Vec<PathBuf>, String>>>,
     pub export_msg: Option<String>,
     pub error: Option<String>,
+    /// The solver's results of the open run.
+    pub results: super::solver::RunResults,
 }
 
 impl FeedbackState {
@@ -46,9 +48,10 @@ impl FeedbackState {
     }
 
     /// Picks up a finished load.
-    pub fn poll(&mut self) {
+    pub fn poll(&mut self, ctx: &egui::Context) {
         match poll_job(&mut self.loading) {
             Some(Ok((run, dec))) => {
+                self.results.reload(&run.dir, None, ctx);
                 let (t0, _) = run.t_range();
                 self.traces = traces::TraceState::default();
                 self.traces.cursor_s = run.frame_t.first().copied().unwrap_or(t0).max(t0);
@@ -138,7 +141,7 @@ fn keys(ui: &egui::Ui, fb: &mut FeedbackState) {
 
 pub fn show(ui: &mut egui::Ui, app: &mut App) {
     let fb = &mut app.feedback;
-    fb.poll();
+    fb.poll(ui.ctx());
     if fb.run.is_none() {
         ui.add_space(20.0);
         if let Some(j) = &fb.loading {
@@ -168,15 +171,17 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
         }
         ui.ctx().request_repaint();
     }
-    // The solver writes results.json beside the run: look every 2 s.
+    // Another tool may solve the run: look for new results every 5 s.
     if fb
         .results_checked
-        .is_none_or(|t| t.elapsed() > Duration::from_secs(2))
-        && let Some(run) = &mut fb.run
+        .is_none_or(|t| t.elapsed() > Duration::from_secs(5))
+        && let Some(run) = &fb.run
     {
         fb.results_checked = Some(Instant::now());
-        if run.results.is_none() && run.results_path().exists() {
-            run.results = super::rundata::read_results(&run.dir);
+        let on_disk = crate::model::run_solve::stored_results_count(&run.dir);
+        if on_disk != fb.results.stored.len() {
+            let d = run.dir.clone();
+            fb.results.reload(&d, None, ui.ctx());
         }
     }
     top_bar(ui, app);
@@ -186,7 +191,8 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
     egui::Panel::bottom("feedback-bottom")
         .resizable(true)
         .default_size(230.0)
-        .show(ui, |ui| bottom(ui, fb));
+        .show(ui, |ui| bottom(ui, app));
+    let fb = &mut app.feedback;
     let ctx = ui.ctx().clone();
     egui::Panel::left("feedback-video")
         .resizable(true)
@@ -205,7 +211,14 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
         });
         let h = ui.available_height() - 4.0;
         let Some(run) = fb.run.as_ref() else { return };
-        traces::show(ui, "feedback", run, &mut fb.traces, h);
+        traces::show(
+            ui,
+            "feedback",
+            run,
+            &mut fb.traces,
+            h,
+            fb.results.series.as_ref(),
+        );
         if fb.traces.cursor_moved {
             fb.playing = false;
         }
@@ -372,9 +385,19 @@ fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState, speed: 
     }
 }
 
-fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState) {
+fn bottom(ui: &mut egui::Ui, app: &mut App) {
+    egui::Panel::right("feedback-results")
+        .resizable(true)
+        .default_size(360.0)
+        .show(ui, |ui| {
+            ui.strong("Solver results");
+            egui::ScrollArea::vertical()
+                .id_salt("results")
+                .show(ui, |ui| super::solver::results_panel(ui, app));
+        });
+    let fb = &mut app.feedback;
     let Some(run) = fb.run.as_ref() else { return };
-    ui.columns(3, |cols| {
+    ui.columns(2, |cols| {
         let ui = &mut cols[0];
         ui.strong("Mean and spread");
         let s = &run.meta.summary;
@@ -451,53 +474,5 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState) {
                         }
                     });
             });
-        let ui = &mut cols[2];
-        ui.strong("Solver results");
-        match &run.results {
-            None => {
-                ui.label("no solver results yet");
-            }
-            Some(v) => {
-                egui::ScrollArea::vertical()
-                    .id_salt("results")
-                    .max_height(190.0)
-                    .show(ui, |ui| results_view(ui, v));
-            }
-        }
     });
-}
-
-fn results_view(ui: &mut egui::Ui, v: &serde_json::Value) {
-    match v {
-        serde_json::Value::Object(m) => {
-            egui::Grid::new("results-grid")
-                .num_columns(2)
-                .striped(true)
-                .show(ui, |ui| {
-                    for (k, x) in m {
-                        ui.label(k);
-                        match x {
-                            serde_json::Value::Number(n) => ui.label(
-                                n.as_f64()
-                                    .map(|f| format!("{f:.4}"))
-                                    .unwrap_or_else(|| n.to_string()),
-                            ),
-                            serde_json::Value::String(s) => ui.label(s),
-                            other => {
-                                let s = other.to_string();
-                                ui.label(if s.chars().count() > 80 {
-                                    format!("{}…", s.chars().take(80).collect::<String>())
-                                } else {
-                                    s
-                                })
-                            }
-                        };
-                        ui.end_row();
-                    }
-                });
-        }
-        other => {
-            ui.label(other.to_string());
-        }
-    }
 }

@@ -14,6 +14,7 @@ pub mod overlay;
 pub mod rig;
 pub mod rundata;
 pub mod settings;
+pub mod solver;
 pub mod timing;
 pub mod traces;
 

@@ -155,7 +155,10 @@ pub fn press(app: &mut App, a: RunAction) {
                 setup: setup_of(app),
             });
         }
-        RunAction::Stop => rig.send(RigCmd::Stop),
+        RunAction::Stop => {
+            app.stop_pressed = Some(std::time::Instant::now());
+            rig.send(RigCmd::Stop);
+        }
         RunAction::Reset => rig.send(RigCmd::Reset),
         RunAction::CountdownDone | RunAction::MeanWindow => {}
     }
@@ -591,7 +594,7 @@ fn last_run_view(ui: &mut egui::Ui, app: &mut App) {
     }
     let h = ui.available_height() - 8.0;
     let run = app.last_run_data.as_ref().expect("checked above");
-    traces::show(ui, "operator-last", run, &mut app.operator.traces, h);
+    traces::show(ui, "operator-last", run, &mut app.operator.traces, h, None);
     if let Some((a, b)) = app.operator.traces.span_done.take() {
         let dir = run.dir.clone();
         app.save_mean_window(dir, a, b);

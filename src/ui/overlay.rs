@@ -131,14 +131,14 @@ pub fn verdict(r: &[(String, Option<f64>)], target_m: f64) -> String {
     }
 }
 
-/// A run's folder, name and signals.
-pub type LoadedRun = (PathBuf, String, Signals);
+/// A run's folder, name, signals and default solver results.
+pub type LoadedRun = (PathBuf, String, Signals, Option<serde_json::Value>);
 
 #[derive(Default)]
 pub struct OverlayState {
     pub selected: Vec<PathBuf>,
     pub align_on: AlignOn,
-    pub loaded: Vec<(PathBuf, String, Signals)>,
+    pub loaded: Vec<LoadedRun>,
     pub loading: Option<Job<Result<Vec<LoadedRun>, String>>>,
     pub aligned: Vec<Aligned>,
     pub ranking: Vec<(String, Option<f64>)>,
@@ -155,7 +155,8 @@ impl OverlayState {
                 .map(|d| {
                     let meta = crate::run::store::RunMeta::load(d).map_err(|e| e.to_string())?;
                     let sig = Signals::read(&d.join(SIGNALS_FILE)).map_err(|e| e.to_string())?;
-                    Ok((d.clone(), meta.run_id, sig))
+                    let res = super::rundata::read_results(d);
+                    Ok((d.clone(), meta.run_id, sig, res))
                 })
                 .collect()
         }));
@@ -182,7 +183,7 @@ impl OverlayState {
         self.aligned = self
             .loaded
             .iter()
-            .filter_map(|(_, n, s)| match align(n, s, self.align_on, mark_m) {
+            .filter_map(|(_, n, s, _)| match align(n, s, self.align_on, mark_m) {
                 Ok(a) => Some(a),
                 Err(e) => {
                     errs.push(e);
@@ -309,6 +310,34 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
                     ui.end_row();
                 }
             });
+        if o.loaded.iter().any(|l| l.3.is_some()) {
+            ui.collapsing("Solver results of these runs", |ui| {
+                egui::Grid::new("overlay-results")
+                    .striped(true)
+                    .show(ui, |ui| {
+                        ui.strong("run");
+                        let rows = super::solver::headline_rows(&serde_json::Value::Null);
+                        for (k, _) in &rows {
+                            ui.strong(*k);
+                        }
+                        ui.end_row();
+                        for (_, n, _, r) in &o.loaded {
+                            ui.label(n);
+                            match r {
+                                Some(v) => {
+                                    for (_, x) in super::solver::headline_rows(v) {
+                                        ui.label(x);
+                                    }
+                                }
+                                None => {
+                                    ui.label("not solved");
+                                }
+                            }
+                            ui.end_row();
+                        }
+                    });
+            });
+        }
         let h = (ui.available_height() / 2.0 - 8.0).max(100.0);
         let group = ui.scope_id().with("overlay-x");
         Plot::new("overlay-velocity")

@@ -43,6 +43,10 @@ pub struct Settings {
     pub overlay_target_m: f64,
     pub overlay_mark_m: f64,
     pub show_debug: bool,
+    /// Solve every run (kinematics → thrust → muscles) as soon as it stops.
+    pub auto_solve: bool,
+    /// The settings of that solve.
+    pub solve: crate::model::run_solve::RunSolveSettings,
 }
 
 impl Default for Settings {
@@ -69,6 +73,8 @@ impl Default for Settings {
             overlay_target_m: 15.0,
             overlay_mark_m: 5.0,
             show_debug: false,
+            auto_solve: true,
+            solve: Default::default(),
         }
     }
 }

@@ -4,12 +4,15 @@
 //! of velocity and force, peaks and troughs; iDAQ's "Mean & Eggers").
 
 use super::rundata::{RunData, decimate};
+use super::solver::ResultSeries;
 use crate::analysis::stats;
 use eframe::egui;
 use egui_plot::{Legend, Line, Plot, PlotPoints, Points, Span, VLine};
 
 pub const VELOCITY_COLOR: egui::Color32 = egui::Color32::from_rgb(30, 110, 220);
 pub const FORCE_COLOR: egui::Color32 = egui::Color32::from_rgb(220, 90, 30);
+pub const THRUST_COLOR: egui::Color32 = egui::Color32::from_rgb(30, 150, 70);
+pub const ACTIVITY_COLOR: egui::Color32 = egui::Color32::from_rgb(150, 60, 190);
 
 /// Statistics over an operator-chosen span.
 #[derive(Debug, Clone, PartialEq)]
@@ -85,31 +88,62 @@ impl TraceState {
     }
 }
 
-fn run_line<'a>(run: &RunData, y: &[f64], view: (f64, f64), name: &str) -> Line<'a> {
-    let pts = decimate(&run.sig.t_s, y, view.0, view.1, 1500);
-    Line::new(name.to_string(), PlotPoints::from(pts))
-}
+/// A plot row: name, axis label, colour, times and values.
+type Row<'a> = (&'a str, &'a str, egui::Color32, &'a [f64], &'a [f64]);
 
-/// Draws the velocity and force plots of `run`, linked in time.
-pub fn show(ui: &mut egui::Ui, id: &str, run: &RunData, st: &mut TraceState, height: f32) {
+/// Draws the velocity and force plots of `run`, linked in time, and the
+/// solver's thrust and largest muscle activity when `results` are given.
+pub fn show(
+    ui: &mut egui::Ui,
+    id: &str,
+    run: &RunData,
+    st: &mut TraceState,
+    height: f32,
+    results: Option<&ResultSeries>,
+) {
     let (t0, t1) = run.t_range();
     let view = st.view.unwrap_or((t0, t1));
     let group = ui.scope_id().with((id, "traces"));
     let mut new_view = None;
     st.cursor_moved = false;
-    let h = (height / 2.0 - 4.0).max(80.0);
-    for (k, (label, unit, color)) in [
-        ("velocity", "velocity (m/s)", VELOCITY_COLOR),
-        ("force", "total force (N)", FORCE_COLOR),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        let y = if k == 0 {
-            &run.sig.velocity_m_s
-        } else {
-            &run.sig.force_total_n
-        };
+    let mut rows: Vec<Row> = vec![
+        (
+            "velocity",
+            "velocity (m/s)",
+            VELOCITY_COLOR,
+            &run.sig.t_s,
+            &run.sig.velocity_m_s,
+        ),
+        (
+            "force",
+            "total force (N)",
+            FORCE_COLOR,
+            &run.sig.t_s,
+            &run.sig.force_total_n,
+        ),
+    ];
+    if let Some(r) = results {
+        if !r.thrust_n.is_empty() {
+            rows.push((
+                "thrust (Lighthill)",
+                "thrust (N)",
+                THRUST_COLOR,
+                &r.thrust_t_s,
+                &r.thrust_n,
+            ));
+        }
+        if !r.max_activity.is_empty() {
+            rows.push((
+                "largest muscle activity",
+                "activity",
+                ACTIVITY_COLOR,
+                &r.activity_t_s,
+                &r.max_activity,
+            ));
+        }
+    }
+    let h = (height / rows.len() as f32 - 4.0).max(70.0);
+    for (k, (label, unit, color, t, y)) in rows.into_iter().enumerate() {
         let resp = Plot::new((id, label))
             .height(h)
             .link_axis(group, [true, false])
@@ -124,7 +158,12 @@ pub fn show(ui: &mut egui::Ui, id: &str, run: &RunData, st: &mut TraceState, hei
             .y_axis_label(unit)
             .legend(Legend::default())
             .show(ui, |p| {
-                p.line(run_line(run, y, view, label).color(color).width(1.5));
+                let pts = decimate(t, y, view.0, view.1, 1500);
+                p.line(
+                    Line::new(label.to_string(), PlotPoints::from(pts))
+                        .color(color)
+                        .width(1.5),
+                );
                 if let Some((a, b)) = st.span {
                     p.span(
                         Span::new("mean window", a..=b)

@@ -1,0 +1,456 @@
+//! The solver as the app sees it: the background queue (kinematics →
+//! thrust → muscles after every run), each job's progress, the results of
+//! a run (default and labelled) with their series for the plots, and the
+//! re-solve form that keeps earlier results beside the new ones.
+
+use super::app::App;
+use super::rundata::{Job, poll_job};
+use crate::model::queue::{SolverEvent, SolverQueue};
+use crate::model::recruitment::Criterion;
+use crate::model::run_solve::{self, RunSolveSettings, StoredResult};
+use eframe::egui;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum TaskState {
+    Queued,
+    Running { fraction: f64, stage: String },
+    Done { summary: String },
+    Failed(String),
+    Cancelled,
+}
+
+/// One submitted solve.
+#[derive(Debug, Clone)]
+pub struct SolveTask {
+    pub job: u64,
+    pub run_dir: PathBuf,
+    pub settings: RunSolveSettings,
+    pub state: TaskState,
+    /// When the run was stopped (auto solves) or the job submitted.
+    pub since: Instant,
+    /// Seconds from `since` to the results.
+    pub took_s: Option<f64>,
+}
+
+impl SolveTask {
+    pub fn active(&self) -> bool {
+        matches!(self.state, TaskState::Queued | TaskState::Running { .. })
+    }
+}
+
+/// The series a result adds to the plots.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ResultSeries {
+    pub thrust_t_s: Vec<f64>,
+    pub thrust_n: Vec<f64>,
+    pub activity_t_s: Vec<f64>,
+    pub max_activity: Vec<f64>,
+}
+
+/// Reads named columns of a CSV written by the solver.
+fn csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| format!("{}: empty", path.display()))?
+        .split(',')
+        .collect();
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            header
+                .iter()
+                .position(|h| h == n)
+                .ok_or_else(|| format!("{}: no column {n}", path.display()))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut cols = vec![Vec::new(); names.len()];
+    for (row, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        for (c, &i) in idx.iter().enumerate() {
+            let v = f
+                .get(i)
+                .and_then(|s| s.parse::<f64>().ok())
+                .ok_or_else(|| format!("{}: bad line {}", path.display(), row + 2))?;
+            cols[c].push(v);
+        }
+    }
+    Ok(cols)
+}
+
+/// The thrust and largest-activity series of a result folder (activity is
+/// absent when the muscle step did not run).
+pub fn load_series(dir: &Path) -> Result<ResultSeries, String> {
+    let th = csv_columns(&dir.join("thrust.csv"), &["t_s", "thrust_n"])?;
+    let (activity_t_s, max_activity) = match csv_columns(
+        &dir.join(crate::model::solve::MUSCLES_FILE),
+        &["t_s", "max_activity"],
+    ) {
+        Ok(mut m) => (std::mem::take(&mut m[0]), std::mem::take(&mut m[1])),
+        Err(_) => (Vec::new(), Vec::new()),
+    };
+    let mut th = th.into_iter();
+    Ok(ResultSeries {
+        thrust_t_s: th.next().unwrap_or_default(),
+        thrust_n: th.next().unwrap_or_default(),
+        activity_t_s,
+        max_activity,
+    })
+}
+
+type Loaded = (Vec<StoredResult>, usize, Option<ResultSeries>);
+
+/// A run's results as the feedback screen shows them.
+#[derive(Default)]
+pub struct RunResults {
+    pub run_dir: Option<PathBuf>,
+    pub stored: Vec<StoredResult>,
+    /// Index into `stored` of the result on screen.
+    pub shown: usize,
+    pub series: Option<ResultSeries>,
+    loading: Option<Job<Loaded>>,
+    series_job: Option<Job<Result<ResultSeries, String>>>,
+    pub error: Option<String>,
+    /// The re-solve form.
+    pub form: RunSolveSettings,
+    pub form_label: String,
+}
+
+impl RunResults {
+    /// (Re)reads the run's stored results; keeps the shown label if it is
+    /// still there, else shows `prefer` or the default.
+    pub fn reload(&mut self, dir: &Path, prefer: Option<String>, ctx: &egui::Context) {
+        let keep = prefer.or_else(|| {
+            (self.run_dir.as_deref() == Some(dir))
+                .then(|| self.stored.get(self.shown).and_then(|s| s.label.clone()))
+                .flatten()
+        });
+        if self.run_dir.as_deref() != Some(dir) {
+            self.stored.clear();
+            self.series = None;
+            self.shown = 0;
+        }
+        self.run_dir = Some(dir.to_path_buf());
+        let d = dir.to_path_buf();
+        self.loading = Some(Job::spawn("read results", ctx, move || {
+            let stored = run_solve::stored_results(&d);
+            let pick = stored.iter().position(|s| s.label == keep).unwrap_or(0);
+            let series = stored.get(pick).and_then(|s| load_series(&s.dir).ok());
+            (stored, pick, series)
+        }));
+    }
+
+    pub fn poll(&mut self) {
+        if let Some((stored, pick, series)) = poll_job(&mut self.loading) {
+            self.stored = stored;
+            self.shown = pick;
+            self.series = series;
+        }
+        match poll_job(&mut self.series_job) {
+            Some(Ok(s)) => self.series = Some(s),
+            Some(Err(e)) => {
+                self.series = None;
+                self.error = Some(e);
+            }
+            None => {}
+        }
+    }
+
+    pub fn current(&self) -> Option<&StoredResult> {
+        self.stored.get(self.shown)
+    }
+
+    fn show_index(&mut self, i: usize, ctx: &egui::Context) {
+        if i == self.shown && self.series.is_some() {
+            return;
+        }
+        self.shown = i;
+        self.series = None;
+        if let Some(s) = self.stored.get(i) {
+            let d = s.dir.clone();
+            self.series_job = Some(Job::spawn("read result series", ctx, move || {
+                load_series(&d)
+            }));
+        }
+    }
+}
+
+/// The queue the app owns: one worker, so a solve never competes with the
+/// recorder for more than one core.
+pub fn new_queue() -> SolverQueue {
+    SolverQueue::new(1, 16, Arc::new(run_solve::queue_job))
+}
+
+/// Queues a solve of `dir`; the task list shows it.
+pub fn submit(app: &mut App, dir: PathBuf, settings: RunSolveSettings, since: Instant) {
+    let Some(q) = &app.solver else {
+        app.error("the solver is not running".into());
+        return;
+    };
+    let json = serde_json::to_value(&settings).unwrap_or(Value::Null);
+    match q.submit(dir.clone(), settings.label.clone(), json) {
+        Ok(job) => app.solves.push(SolveTask {
+            job,
+            run_dir: dir,
+            settings,
+            state: TaskState::Queued,
+            since,
+            took_s: None,
+        }),
+        Err(e) => app.error(format!("solver: {e}")),
+    }
+    while app.solves.len() > 50 {
+        if let Some(i) = app.solves.iter().position(|t| !t.active()) {
+            app.solves.remove(i);
+        } else {
+            break;
+        }
+    }
+}
+
+/// Routes the queue's events (called once a frame).
+pub fn poll_events(app: &mut App) {
+    let mut finished: Vec<(PathBuf, Option<String>)> = Vec::new();
+    let mut messages: Vec<(bool, String)> = Vec::new();
+    if let Some(q) = &app.solver {
+        for _ in 0..64 {
+            let Ok(ev) = q.events().try_recv() else { break };
+            let job = match &ev {
+                SolverEvent::Started { job }
+                | SolverEvent::Progress { job, .. }
+                | SolverEvent::Finished { job, .. }
+                | SolverEvent::Failed { job, .. }
+                | SolverEvent::Cancelled { job } => *job,
+            };
+            let Some(task) = app.solves.iter_mut().find(|t| t.job == job) else {
+                continue;
+            };
+            let name = task
+                .run_dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            match ev {
+                SolverEvent::Started { .. } => {
+                    task.state = TaskState::Running {
+                        fraction: 0.0,
+                        stage: "starting".into(),
+                    }
+                }
+                SolverEvent::Progress {
+                    fraction, stage, ..
+                } => task.state = TaskState::Running { fraction, stage },
+                SolverEvent::Finished { summary, .. } => {
+                    let took = task.since.elapsed().as_secs_f64();
+                    task.took_s = Some(took);
+                    messages.push((
+                        false,
+                        format!(
+                            "{name} solved ({}) {took:.1} s after {}",
+                            task.settings.describe(),
+                            if task.settings.label.is_none() {
+                                "Stop"
+                            } else {
+                                "asking"
+                            }
+                        ),
+                    ));
+                    task.state = TaskState::Done { summary };
+                    finished.push((task.run_dir.clone(), task.settings.label.clone()));
+                }
+                SolverEvent::Failed { message, .. } => {
+                    messages.push((true, format!("{name}: solve failed: {message}")));
+                    task.state = TaskState::Failed(message);
+                }
+                SolverEvent::Cancelled { .. } => task.state = TaskState::Cancelled,
+            }
+        }
+    }
+    for (err, m) in messages {
+        if err { app.error(m) } else { app.info(m) }
+    }
+    let ctx = app.ctx().clone();
+    for (dir, label) in finished {
+        if app.feedback.run.as_ref().is_some_and(|r| r.dir == dir) {
+            app.feedback.results.reload(&dir, label.clone(), &ctx);
+            if let Some(r) = app.feedback.run.as_mut() {
+                r.results = super::rundata::read_results(&dir);
+            }
+        }
+    }
+}
+
+fn f(v: Option<f64>, d: usize) -> String {
+    v.map(|x| format!("{x:.d$}")).unwrap_or_else(|| "–".into())
+}
+
+/// The headline figures of one result (Table 5.1's quantities).
+pub fn headline_rows(v: &Value) -> Vec<(&'static str, String)> {
+    let g = |k: &str| v.get(k).and_then(Value::as_f64);
+    vec![
+        ("mean thrust", format!("{} N", f(g("mean_thrust_n"), 1))),
+        ("peak thrust", format!("{} N", f(g("peak_thrust_n"), 0))),
+        ("useful work W_O", format!("{} J", f(g("work_out_j"), 0))),
+        ("muscle work W_M", format!("{} J", f(g("muscle_work_j"), 0))),
+        (
+            "propulsive efficiency η_P",
+            g("propulsive_efficiency")
+                .map(|x| format!("{:.1} %", 100.0 * x))
+                .unwrap_or_else(|| "–".into()),
+        ),
+        ("Strouhal number", f(g("strouhal"), 2)),
+        (
+            "kick frequency",
+            format!("{} Hz", f(g("kick_frequency_hz"), 2)),
+        ),
+        (
+            "kick amplitude",
+            format!("{} m", f(g("kick_amplitude_m"), 2)),
+        ),
+        ("mean largest activity", f(g("mean_max_activity"), 2)),
+        (
+            "cost per metre C_S",
+            format!("{} J/m", f(g("cost_of_transport_j_per_m"), 0)),
+        ),
+    ]
+}
+
+/// The feedback screen's results column: progress while a solve of this
+/// run runs, the results with a picker between labelled solves, and the
+/// re-solve form.
+pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
+    let ctx = ui.ctx().clone();
+    let Some(dir) = app.feedback.run.as_ref().map(|r| r.dir.clone()) else {
+        return;
+    };
+    let mut cancel = None;
+    for t in app.solves.iter().filter(|t| t.run_dir == dir && t.active()) {
+        ui.horizontal(|ui| {
+            let (frac, stage) = match &t.state {
+                TaskState::Running { fraction, stage } => (*fraction as f32, stage.clone()),
+                _ => (0.0, "queued".to_string()),
+            };
+            ui.add(
+                egui::ProgressBar::new(frac)
+                    .desired_width(160.0)
+                    .text(format!("{}: {stage}", t.settings.describe())),
+            );
+            if ui.small_button("Cancel").clicked() {
+                cancel = Some(t.job);
+            }
+        });
+    }
+    if let (Some(j), Some(q)) = (cancel, &app.solver) {
+        q.cancel(j);
+    }
+    for t in app.solves.iter().filter(|t| t.run_dir == dir) {
+        if let TaskState::Failed(m) = &t.state {
+            ui.colored_label(
+                egui::Color32::RED,
+                format!("{}: {m}", t.settings.describe()),
+            );
+        }
+    }
+    let res = &mut app.feedback.results;
+    res.poll();
+    if res.stored.is_empty() {
+        ui.label("no solver results yet");
+    } else {
+        let names: Vec<String> = res.stored.iter().map(|s| s.settings.describe()).collect();
+        let mut pick = res.shown;
+        egui::ComboBox::from_id_salt("result-pick")
+            .selected_text(names.get(pick).cloned().unwrap_or_default())
+            .show_ui(ui, |ui| {
+                for (i, n) in names.iter().enumerate() {
+                    ui.selectable_value(&mut pick, i, n);
+                }
+            });
+        res.show_index(pick, &ctx);
+        if let Some(cur) = res.current() {
+            let v = &cur.results;
+            if v.get("valid").and_then(Value::as_bool) == Some(false) {
+                ui.colored_label(
+                    egui::Color32::from_rgb(200, 120, 0),
+                    "result marked invalid",
+                );
+            }
+            egui::Grid::new("headline")
+                .num_columns(2)
+                .striped(true)
+                .show(ui, |ui| {
+                    for (k, x) in headline_rows(v) {
+                        ui.label(k);
+                        ui.strong(x);
+                        ui.end_row();
+                    }
+                });
+            if let Some(notes) = v.get("notes").and_then(Value::as_array) {
+                for n in notes.iter().filter_map(Value::as_str) {
+                    ui.small(n);
+                }
+            }
+        }
+    }
+    ui.collapsing("Re-solve with other parameters", |ui| {
+        let res = &mut app.feedback.results;
+        egui::Grid::new("resolve").num_columns(2).show(ui, |ui| {
+            ui.label("label");
+            ui.text_edit_singleline(&mut res.form_label);
+            ui.end_row();
+            ui.label("strength scale");
+            ui.add(
+                egui::DragValue::new(&mut res.form.strength_scale)
+                    .range(0.25..=4.0)
+                    .speed(0.05),
+            );
+            ui.end_row();
+            ui.label("recruitment");
+            ui.horizontal(|ui| {
+                let c = &mut res.form.recruitment.criterion;
+                ui.selectable_value(c, Criterion::MinMax, "min/max");
+                ui.selectable_value(c, Criterion::Polynomial, "polynomial");
+                if *c == Criterion::Polynomial {
+                    ui.add(
+                        egui::DragValue::new(&mut res.form.recruitment.polynomial_power)
+                            .range(1.0..=100.0)
+                            .prefix("p = "),
+                    );
+                }
+            });
+            ui.end_row();
+            ui.label("filter");
+            ui.text_edit_singleline(&mut res.form.filter);
+            ui.end_row();
+            ui.label("");
+            ui.checkbox(
+                &mut res.form.keep_problems,
+                "write each frame's recruitment problem (JSON)",
+            );
+            ui.end_row();
+        });
+        let label = res.form_label.trim().to_string();
+        let label_ok = run_solve::results_dir(&dir, Some(&label));
+        if let Err(e) = &label_ok
+            && !label.is_empty()
+        {
+            ui.colored_label(egui::Color32::RED, e);
+        }
+        if ui
+            .add_enabled(
+                label_ok.is_ok(),
+                egui::Button::new("Solve (results kept apart)"),
+            )
+            .on_hover_text("writes results/<label>/ in the run folder; other results stay")
+            .clicked()
+        {
+            let mut s = app.feedback.results.form.clone();
+            s.label = Some(label);
+            submit(app, dir.clone(), s, Instant::now());
+        }
+    });
+}
