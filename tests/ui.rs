@@ -145,6 +145,33 @@ fn run_state_machine_through_the_buttons() {
         h.query_all_by_label_contains(&label).next().is_some(),
         "no label '{label}'"
     );
+    // The run was queued for the solver at Stop; its results land on the
+    // feedback screen (headline figures and the thrust trace) while the
+    // screen stays live.
+    wait(&mut h, "the solve after Stop", 120.0, |a| {
+        a.solves.iter().any(|t| !t.active()) && a.feedback.results.series.is_some()
+    });
+    let task = h.state().solves[0].clone();
+    println!(
+        "solve after Stop: {:?} in {:.2} s",
+        task.state,
+        task.took_s.unwrap_or(f64::NAN)
+    );
+    assert!(
+        matches!(task.state, poolside::ui::solver::TaskState::Done { .. }),
+        "{:?}",
+        task.state
+    );
+    assert!(dir.join("results.json").exists());
+    assert!(h.query_by_label("thrust (Lighthill)").is_some() || {
+        // Legends are painted, not labelled: the axis label is.
+        h.query_all_by_label_contains("thrust (N)").next().is_some()
+    });
+    assert!(
+        h.query_all_by_label_contains("propulsive efficiency")
+            .next()
+            .is_some()
+    );
     drop(h);
     let _ = std::fs::remove_dir_all(&root);
 }

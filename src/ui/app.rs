@@ -362,6 +362,7 @@ impl App {
             ui.label("Session");
             ui.text_edit_singleline(&mut self.settings.session_name);
             ui.checkbox(&mut self.settings.simulate, "simulated devices");
+            ui.checkbox(&mut self.settings.auto_solve, "solve each run after Stop");
             ui.label("DAQ port");
             ui.text_edit_singleline(&mut self.settings.daq_port);
             let idle = matches!(self.run_state, RunState::Idle | RunState::Stopped);
