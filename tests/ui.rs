@@ -112,6 +112,13 @@ fn run_state_machine_through_the_buttons() {
         std::thread::sleep(Duration::from_millis(15));
     }
     assert!(h.state().operator.live.t.len() > 100, "live trace empty");
+    // Four simulated Shimmer3s stream with the run: status and live traces.
+    wait(&mut h, "four IMUs streaming", 30.0, |a| {
+        a.status.imus.len() == 4 && a.status.imus.iter().all(|m| m.packets > 200)
+    });
+    let live = h.state().imu_live.clone().expect("IMU live traces");
+    assert_eq!(live.lock().unwrap().rotation_deg.len(), 4);
+    assert!(h.query_all_by_label_contains("IMU shank").next().is_some());
     click(&mut h, "Stop");
     wait(&mut h, "stopped and opened", 30.0, |a| {
         a.run_state == RunState::Stopped && a.last_run_data.is_some() && a.busy.is_none()
@@ -123,6 +130,8 @@ fn run_state_machine_through_the_buttons() {
     assert_eq!(meta.athlete_id, "T1");
     assert!(meta.duration_s > 2.5, "{}", meta.duration_s);
     assert!(meta.video.as_ref().is_some_and(|v| v.frames > 50));
+    let imu = poolside::run::imu::ImuSummary::load(&dir).expect("imu.json");
+    assert_eq!(imu.sensors.len(), 4, "{imu:?}");
     // The stopped run is ready on the feedback screen too.
     wait(&mut h, "feedback loaded", 20.0, |a| {
         a.feedback.run.is_some()
@@ -163,10 +172,12 @@ fn run_state_machine_through_the_buttons() {
         task.state
     );
     assert!(dir.join("results.json").exists());
-    assert!(h.query_by_label("thrust (Lighthill)").is_some() || {
-        // Legends are painted, not labelled: the axis label is.
-        h.query_all_by_label_contains("thrust (N)").next().is_some()
-    });
+    assert!(
+        h.query_by_label("thrust (Lighthill)").is_some() || {
+            // Legends are painted, not labelled: the axis label is.
+            h.query_all_by_label_contains("thrust (N)").next().is_some()
+        }
+    );
     assert!(
         h.query_all_by_label_contains("propulsive efficiency")
             .next()

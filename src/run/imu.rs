@@ -141,7 +141,25 @@ struct Track {
     last_device_s: Option<f64>,
     device_s: Vec<f64>,
     series: SensorSeries,
+    /// The orientation the live trace is measured from.
+    first: Option<crate::analysis::orientation::Quat>,
+    n: u64,
 }
+
+/// What the UI draws while recording: per sensor, the segment's rotation
+/// from its first orientation (degrees) against session time, thinned to
+/// about 100 Hz and bounded in length.
+#[derive(Debug, Clone, Default)]
+pub struct ImuLive {
+    pub rotation_deg: BTreeMap<ImuSegment, std::collections::VecDeque<[f64; 2]>>,
+}
+
+/// Live points kept per sensor (60 s at ~100 Hz).
+const LIVE_POINTS: usize = 6000;
+/// Every n-th sample goes to the live trace (512 Hz → ~100 Hz).
+const LIVE_EVERY: u64 = 5;
+
+pub type SharedImuLive = std::sync::Arc<std::sync::Mutex<ImuLive>>;
 
 struct WriterOutcome {
     tracks: BTreeMap<ImuSegment, Track>,
@@ -178,6 +196,7 @@ fn writer_loop(
     run_dir: PathBuf,
     events: Receiver<ImuEvent>,
     filter: FilterSettings,
+    live: SharedImuLive,
 ) -> WriterOutcome {
     let mut out = WriterOutcome {
         tracks: BTreeMap::new(),
@@ -190,6 +209,8 @@ fn writer_loop(
         last_device_s: None,
         device_s: Vec::new(),
         series: SensorSeries::default(),
+        first: None,
+        n: 0,
     };
     // Ends when every reader has stopped and dropped its sender.
     for e in events.iter() {
@@ -231,7 +252,19 @@ fn writer_loop(
                     t.series.push(s.t_s, a, g, mag);
                     t.device_s.push(s.device_s);
                 }
-                let row = csv_row(&s, t.filter.quaternion());
+                let q = t.filter.quaternion();
+                t.n += 1;
+                if t.n.is_multiple_of(LIVE_EVERY)
+                    && let Ok(mut l) = live.lock()
+                {
+                    let first = *t.first.get_or_insert(q);
+                    let v = l.rotation_deg.entry(s.segment).or_default();
+                    v.push_back([s.t_s, q.angle_to(&first).to_degrees()]);
+                    while v.len() > LIVE_POINTS {
+                        v.pop_front();
+                    }
+                }
+                let row = csv_row(&s, q);
                 if let Some(w) = t.writer.as_mut()
                     && let Err(e) = w.row(&row)
                 {
@@ -272,6 +305,8 @@ pub struct ImuRecorder {
     options: ImuOptions,
     readers: Vec<ShimmerReader>,
     writer: Option<JoinHandle<WriterOutcome>>,
+    /// The live traces (for the UI).
+    pub live: SharedImuLive,
 }
 
 impl ImuRecorder {
@@ -287,9 +322,11 @@ impl ImuRecorder {
         let (tx, rx) = crossbeam_channel::bounded(1 << 17);
         let dir = run_dir.to_path_buf();
         let filter = options.filter;
+        let live: SharedImuLive = Default::default();
+        let l = live.clone();
         let writer = std::thread::Builder::new()
             .name("imu-recorder".into())
-            .spawn(move || writer_loop(dir, rx, filter))
+            .spawn(move || writer_loop(dir, rx, filter, l))
             .map_err(|e| AcqError::Thread(e.to_string()))?;
         let mut readers = Vec::new();
         for s in sensors {
@@ -327,6 +364,7 @@ impl ImuRecorder {
             options,
             readers,
             writer: Some(writer),
+            live,
         })
     }
 

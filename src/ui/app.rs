@@ -80,6 +80,8 @@ pub struct App {
     pub solves: Vec<super::solver::SolveTask>,
     /// When the last Stop was pressed (the auto solve counts from it).
     pub stop_pressed: Option<Instant>,
+    /// The recording IMUs' live traces.
+    pub imu_live: Option<crate::run::imu::SharedImuLive>,
     ctx: egui::Context,
 }
 
@@ -115,6 +117,7 @@ impl App {
             solver: Some(super::solver::new_queue()),
             solves: Vec::new(),
             stop_pressed: None,
+            imu_live: None,
             ctx: ctx.clone(),
         };
         if start_rig {
@@ -255,6 +258,7 @@ impl App {
                     self.browser.rescan(&root, &self.ctx);
                 }
                 RigEvent::Status(s) => self.status = *s,
+                RigEvent::ImuLive(l) => self.imu_live = l,
                 RigEvent::CalStep(s) => self.calib.on_step(s),
                 RigEvent::CalOutcome(o) => {
                     self.info(o.verification.message());

@@ -111,6 +111,13 @@ impl LiveTrace {
     }
 }
 
+const IMU_COLORS: [egui::Color32; 4] = [
+    egui::Color32::from_rgb(40, 160, 70),
+    egui::Color32::from_rgb(150, 60, 190),
+    egui::Color32::from_rgb(20, 150, 160),
+    egui::Color32::from_rgb(200, 40, 90),
+];
+
 #[derive(Default)]
 pub struct OperatorState {
     pub live: LiveTrace,
@@ -254,7 +261,39 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
             .map(|x| x.1.clone())
             .unwrap_or_else(|| "checked after each run (LED)".into()),
     );
-    status_line(ui, false, "IMU", "not connected".into());
+    if s.imus.is_empty() {
+        status_line(
+            ui,
+            false,
+            "IMU",
+            if simulated {
+                "four simulated Shimmer3s start with each run".into()
+            } else {
+                "none".into()
+            },
+        );
+    }
+    for m in &s.imus {
+        status_line(
+            ui,
+            m.connected && m.lost_packets == 0,
+            &format!("IMU {}", m.segment),
+            format!(
+                "{} · {} · {} packets, {} lost · clock fit {}",
+                if m.connected {
+                    "streaming"
+                } else {
+                    "DISCONNECTED"
+                },
+                m.rate_hz
+                    .map(|r| format!("{r:.0} Hz"))
+                    .unwrap_or_else(|| "–".into()),
+                m.packets,
+                m.lost_packets,
+                ms(m.clock_residual_rms_ms)
+            ),
+        );
+    }
     status_line(
         ui,
         !s.calibration_nominal,
@@ -473,7 +512,24 @@ fn live_view(ui: &mut egui::Ui, app: &mut App) {
         let plot_w = (avail.x * 0.62).max(200.0);
         ui.vertical(|ui| {
             ui.set_width(plot_w);
-            let h = (avail.y / 2.0 - 12.0).max(100.0);
+            // The IMUs' traces, copied out under the lock, window only.
+            let imu: Vec<(String, Vec<[f64; 2]>)> = app
+                .imu_live
+                .as_ref()
+                .and_then(|l| l.lock().ok())
+                .map(|l| {
+                    l.rotation_deg
+                        .iter()
+                        .map(|(seg, v)| {
+                            let last = v.back().map_or(0.0, |p| p[0]);
+                            let s = v.partition_point(|p| p[0] < last - w);
+                            (seg.to_string(), v.range(s..).copied().collect())
+                        })
+                        .collect()
+                })
+                .unwrap_or_default();
+            let rows = if imu.is_empty() { 2.0 } else { 3.0 };
+            let h = (avail.y / rows - 12.0).max(90.0);
             let group = ui.scope_id().with("live-traces");
             let v = lt.velocity(w);
             let last = lt.t.back().copied().unwrap_or(0.0);
@@ -527,6 +583,29 @@ fn live_view(ui: &mut egui::Ui, app: &mut App) {
                             .width(1.5),
                     );
                 });
+            if !imu.is_empty() {
+                Plot::new("live-imu")
+                    .height(h)
+                    .link_axis(group, [true, false])
+                    .x_axis_label("time (s)")
+                    .y_axis_label("IMU segment rotation (deg)")
+                    .legend(Legend::default())
+                    .include_x(last - w)
+                    .include_x(last)
+                    .auto_bounds([true, true])
+                    .allow_drag(false)
+                    .allow_zoom(false)
+                    .allow_scroll(false)
+                    .show(ui, |p| {
+                        for (k, (name, pts)) in imu.into_iter().enumerate() {
+                            p.line(
+                                Line::new(name, PlotPoints::from(pts))
+                                    .color(IMU_COLORS[k % IMU_COLORS.len()])
+                                    .width(1.2),
+                            );
+                        }
+                    });
+            }
         });
         ui.vertical(|ui| {
             ui.strong("Camera");

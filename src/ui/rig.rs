@@ -84,6 +84,19 @@ pub struct DeviceStatus {
     pub last_sync: Option<(bool, String)>,
     pub led: bool,
     pub last_warning: Option<String>,
+    /// Per IMU while recording: segment, connected, rate (Hz), packets,
+    /// lost packets, clock-fit residual (ms).
+    pub imus: Vec<ImuStatus>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ImuStatus {
+    pub segment: String,
+    pub connected: bool,
+    pub rate_hz: Option<f64>,
+    pub packets: u64,
+    pub lost_packets: u64,
+    pub clock_residual_rms_ms: Option<f64>,
 }
 
 pub enum RigEvent {
@@ -100,6 +113,8 @@ pub enum RigEvent {
     Recording(PathBuf),
     Stopped(PathBuf),
     Status(Box<DeviceStatus>),
+    /// The IMUs' live traces of the run now recording (None: stopped).
+    ImuLive(Option<crate::run::imu::SharedImuLive>),
     CalStep(CalibrationStep),
     CalOutcome(Box<CalibrationOutcome>),
     CalFailed(String),
@@ -242,6 +257,9 @@ struct Worker {
     last_status: Instant,
     last_counts: (Instant, u64, u64),
     last_sync: Option<(bool, String)>,
+    /// The IMUs of the run recording now, and their simulators in demo mode.
+    imu: Option<crate::run::imu::ImuRecorder>,
+    imu_sims: Vec<crate::sim::shimmer::ShimmerSimulator>,
 }
 
 impl Worker {
@@ -273,6 +291,8 @@ impl Worker {
             last_status: Instant::now() - Duration::from_secs(10),
             last_counts: (Instant::now(), 0, 0),
             last_sync: None,
+            imu: None,
+            imu_sims: Vec::new(),
         }
     }
 
@@ -385,6 +405,24 @@ impl Worker {
                 .as_ref()
                 .map(|d| format!("{} serial {} firmware {}", d.board, d.serial, d.firmware));
         }
+        if let Some(imu) = &self.imu {
+            s.imus = imu
+                .snapshot()
+                .iter()
+                .map(|st| ImuStatus {
+                    segment: st.segment.map(|x| x.to_string()).unwrap_or_default(),
+                    connected: st.device.is_some()
+                        && st
+                            .disconnects
+                            .last()
+                            .is_none_or(|d| d.reconnected_at_s.is_some()),
+                    rate_hz: st.measured_rate_hz(),
+                    packets: st.packets,
+                    lost_packets: st.lost_packets,
+                    clock_residual_rms_ms: st.clock_fits.last().map(|f| f.residual_rms_s * 1e3),
+                })
+                .collect();
+        }
         self.out.send(RigEvent::Status(Box::new(s)));
     }
 
@@ -476,7 +514,37 @@ impl Worker {
             .and_then(|s| serde_json::to_value(&s.config).ok());
         let r = self.ctl.start_recording(&setup);
         if let Some(dir) = self.result(r) {
+            // Demo mode: four simulated Shimmer3s (shank, thigh, pelvis,
+            // trunk) through the real readers, recorded with the run.
+            if self.sim.is_some() {
+                let seed = self.sim.as_ref().map_or(1, |s| s.config.swimmer.seed);
+                let (rec, sims) = crate::run::imu::start_for_record(
+                    self.ctl.station.clock,
+                    &dir,
+                    &[],
+                    true,
+                    seed,
+                    Technique::T1,
+                    40.0,
+                );
+                self.out
+                    .send(RigEvent::ImuLive(rec.as_ref().map(|r| r.live.clone())));
+                if rec.is_none() {
+                    self.out
+                        .send(RigEvent::Error("IMUs did not start (see the log)".into()));
+                }
+                self.imu = rec;
+                self.imu_sims = sims;
+            }
             self.out.send(RigEvent::Recording(dir));
+        }
+    }
+
+    fn stop_imus(&mut self) {
+        if self.imu.is_some() || !self.imu_sims.is_empty() {
+            crate::run::imu::stop_for_record(self.imu.take());
+            self.imu_sims.clear();
+            self.out.send(RigEvent::ImuLive(None));
         }
     }
 
@@ -486,6 +554,7 @@ impl Worker {
             self.set_led(false);
             self.busy(Some("Stopping: deriving signals, checking the LED sync…"));
         }
+        self.stop_imus();
         let r = self.ctl.stop();
         match r {
             Ok(dir) => {

@@ -275,6 +275,13 @@ pub fn poll_events(app: &mut App) {
         if err { app.error(m) } else { app.info(m) }
     }
     let ctx = app.ctx().clone();
+    for t in &app.solves {
+        if let (Some(took), TaskState::Done { .. }, None) = (t.took_s, &t.state, &t.settings.label)
+            && finished.iter().any(|(d, l)| d == &t.run_dir && l.is_none())
+        {
+            app.timing.stop_to_results_s.push(took);
+        }
+    }
     for (dir, label) in finished {
         if app.feedback.run.as_ref().is_some_and(|r| r.dir == dir) {
             app.feedback.results.reload(&dir, label.clone(), &ctx);

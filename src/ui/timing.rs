@@ -98,6 +98,8 @@ pub struct FrameTimes {
     pub frame_all: Histogram,
     /// eframe's CPU time of the whole frame while recording.
     pub frame_recording: Histogram,
+    /// Seconds from Stop to the solver's results on screen, per run.
+    pub stop_to_results_s: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -106,6 +108,7 @@ pub struct FrameTimeReport {
     pub ui_recording: Quantiles,
     pub frame_all: Quantiles,
     pub frame_recording: Quantiles,
+    pub stop_to_results_s: Vec<f64>,
 }
 
 impl FrameTimes {
@@ -129,6 +132,7 @@ impl FrameTimes {
             ui_recording: self.ui_recording.summary(),
             frame_all: self.frame_all.summary(),
             frame_recording: self.frame_recording.summary(),
+            stop_to_results_s: self.stop_to_results_s.clone(),
         }
     }
 }
@@ -150,7 +154,20 @@ impl std::fmt::Display for FrameTimeReport {
             f,
             "frame time, whole frame (recording):  {}",
             self.frame_recording
-        )
+        )?;
+        if !self.stop_to_results_s.is_empty() {
+            let v: Vec<String> = self
+                .stop_to_results_s
+                .iter()
+                .map(|s| format!("{s:.2}"))
+                .collect();
+            write!(
+                f,
+                "\nStop to solver results on screen (s): {}",
+                v.join(", ")
+            )?;
+        }
+        Ok(())
     }
 }
 
