@@ -113,6 +113,53 @@ pub struct GapReport {
 }
 
 impl PointSeries {
+    /// Puts frames a camera dropped back in as missing points (NaN,
+    /// confidence 0) at evenly spaced times, so the time base is uniform
+    /// again and the gap filler can bridge them. A step counts as dropped
+    /// frames when it exceeds 1.5 × the median step. Returns how many
+    /// frames were inserted.
+    pub fn fill_dropped_frames(&mut self) -> usize {
+        let n = self.t_s.len();
+        if n < 3 {
+            return 0;
+        }
+        let mut steps: Vec<f64> = self.t_s.windows(2).map(|w| w[1] - w[0]).collect();
+        steps.sort_by(f64::total_cmp);
+        let dt = steps[steps.len() / 2];
+        if !(dt.is_finite() && dt > 0.0) {
+            return 0;
+        }
+        let mut out = Self {
+            t_s: Vec::with_capacity(n),
+            points: Vec::with_capacity(n),
+            confidence: Vec::with_capacity(n),
+            manual: Vec::with_capacity(n),
+            units: self.units,
+        };
+        let mut added = 0;
+        for i in 0..n {
+            if i > 0 {
+                let step = self.t_s[i] - self.t_s[i - 1];
+                if step > 1.5 * dt {
+                    let k = (step / dt).round() as usize;
+                    for j in 1..k {
+                        out.t_s.push(self.t_s[i - 1] + step * j as f64 / k as f64);
+                        out.points.push([nan2(); N_POINTS]);
+                        out.confidence.push([0.0; N_POINTS]);
+                        out.manual.push([false; N_POINTS]);
+                        added += 1;
+                    }
+                }
+            }
+            out.t_s.push(self.t_s[i]);
+            out.points.push(self.points[i]);
+            out.confidence.push(self.confidence[i]);
+            out.manual.push(self.manual[i]);
+        }
+        *self = out;
+        added
+    }
+
     pub fn new(units: Units) -> Self {
         Self {
             t_s: Vec::new(),
@@ -1020,6 +1067,32 @@ pub fn strouhal(amplitude_m: f64, frequency_hz: f64, speed_m_s: f64) -> Option<f
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dropped_frames_come_back_as_gaps_on_a_uniform_time_base() {
+        let dt = 0.02;
+        // Frames 3, 4 and 8 were dropped.
+        let keep: Vec<usize> = (0..12).filter(|i| ![3, 4, 8].contains(i)).collect();
+        let mut s = PointSeries {
+            t_s: keep.iter().map(|&i| i as f64 * dt).collect(),
+            points: keep.iter().map(|&i| [[i as f64, 0.0]; N_POINTS]).collect(),
+            confidence: vec![[1.0; N_POINTS]; keep.len()],
+            manual: vec![[false; N_POINTS]; keep.len()],
+            units: Units::Pixels { px_per_m: None },
+        };
+        assert_eq!(s.fill_dropped_frames(), 3);
+        assert_eq!(s.t_s.len(), 12);
+        for (i, t) in s.t_s.iter().enumerate() {
+            assert!((t - i as f64 * dt).abs() < 1e-12, "{i}: {t}");
+        }
+        for i in 0..12 {
+            let dropped = [3, 4, 8].contains(&i);
+            assert_eq!(s.points[i][0][0].is_nan(), dropped, "{i}");
+            assert_eq!(s.confidence[i][0] == 0.0, dropped);
+        }
+        // A uniform series is left alone.
+        assert_eq!(s.fill_dropped_frames(), 0);
+    }
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
 
     fn truth_series(sw: &VirtualSwimmer, fps: f64, n: usize) -> PointSeries {

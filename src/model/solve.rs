@@ -1315,7 +1315,14 @@ pub fn input_from_run_with(
     let tr = track(&det, &tracker);
     let track_s = t_track.elapsed().as_secs_f64();
     notes.extend(tr.notes.iter().cloned());
-    let series = tr.to_point_series(&times);
+    let mut series = tr.to_point_series(&times);
+    let dropped = series.fill_dropped_frames();
+    if dropped > 0 {
+        notes.push(format!(
+            "{dropped} video frames were dropped by the camera; their points are interpolated (gaps up to {} frames)",
+            o.settings.as_ref().map_or(10, |s| s.max_gap_frames)
+        ));
+    }
     let flagged = series.flagged().len();
     let extra = vec![(
         "tracking".to_string(),

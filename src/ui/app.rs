@@ -458,7 +458,7 @@ impl Walkthrough {
             since: Instant::now(),
             runs_done: 0,
             runs: 3,
-            record_s: 12.0,
+            record_s: 10.0,
         }
     }
 }
@@ -536,13 +536,20 @@ fn walkthrough_step(app: &mut App) {
             next(app);
         }
         5 if app.run_state == RunState::Recording => next(app),
-        6 if el > record_s * 0.75 => {
+        6 if el > record_s * 0.75
+            // The first run is short (about ten kicks), for the
+            // Stop-to-results figure; the others long enough to race 15 m.
+            || (app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0)
+                && el > 4.5 * 0.75) =>
+        {
             if app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) {
                 shot(app, "operator", root);
             }
             next(app);
         }
-        7 if el > record_s * 0.25 => {
+        7 if el > record_s * 0.25
+            || (app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) && el > 4.5 * 0.25) =>
+        {
             operator::press(app, RunAction::Stop);
             next(app);
         }
@@ -574,8 +581,11 @@ fn walkthrough_step(app: &mut App) {
                 next(app);
             }
         }
-        // Review the last run on the feedback screen.
-        11 if app.feedback.run.is_some() => {
+        // Review the last run on the feedback screen, once solved.
+        11 if app.feedback.run.is_some()
+            && (app.feedback.results.series.is_some() || el > 60.0)
+            && !app.solves.iter().any(|t| t.active()) =>
+        {
             app.tab = Tab::Feedback;
             if let Some(r) = &app.feedback.run {
                 let (a, b) = r.t_range();
@@ -609,14 +619,20 @@ fn walkthrough_step(app: &mut App) {
         13 if app.feedback.export.is_none() && el > 1.0 => {
             app.tab = Tab::Overlay;
             let n = app.walkthrough.as_ref().map(|w| w.runs).unwrap_or(3);
-            let dirs: Vec<PathBuf> = app
-                .browser
-                .entries
-                .iter()
-                .rev()
-                .take(n)
-                .map(|e| e.dir.clone())
-                .collect();
+            // The two newest runs of this session and the newest of each
+            // other session (scripts/walkthrough.sh records a t2 run there).
+            let session = app.settings.session_dir();
+            let mut dirs: Vec<PathBuf> = Vec::new();
+            for e in app.browser.entries.iter().rev() {
+                let mine = e.session_dir == session;
+                let taken = dirs
+                    .iter()
+                    .filter(|d| d.starts_with(&e.session_dir))
+                    .count();
+                if dirs.len() < n && taken < if mine { 2 } else { 1 } {
+                    dirs.push(e.dir.clone());
+                }
+            }
             app.overlay.selected = dirs;
             app.overlay.align_on = overlay::AlignOn::FirstLed;
             app.overlay.load_selected(&app.ctx.clone());

@@ -523,7 +523,10 @@ fn live_view(ui: &mut egui::Ui, app: &mut App) {
                         .map(|(seg, v)| {
                             let last = v.back().map_or(0.0, |p| p[0]);
                             let s = v.partition_point(|p| p[0] < last - w);
-                            (seg.to_string(), v.range(s..).copied().collect())
+                            let (t, y): (Vec<f64>, Vec<f64>) =
+                                v.range(s..).map(|p| (p[0], p[1])).unzip();
+                            let pts = super::rundata::decimate(&t, &y, last - w, last, 400);
+                            (seg.to_string(), pts)
                         })
                         .collect()
                 })
