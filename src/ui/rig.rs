@@ -525,7 +525,8 @@ impl Worker {
                     true,
                     seed,
                     Technique::T1,
-                    40.0,
+                    // Scales the calibration posture to stand 2 s, lie 1.3 s.
+                    8.0,
                 );
                 self.out
                     .send(RigEvent::ImuLive(rec.as_ref().map(|r| r.live.clone())));

@@ -180,6 +180,35 @@ pub struct RunData {
     pub results: Option<serde_json::Value>,
     pub kicks: Vec<Kick>,
     pub opened_note: Option<String>,
+    /// Knee and hip angles from the IMUs, when the run has them.
+    pub imu_angles: Option<ImuAngleSeries>,
+}
+
+/// The IMU joint angles of a run (`imu_angles.csv`), degrees; NaN where
+/// the file has no value.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ImuAngleSeries {
+    pub t_s: Vec<f64>,
+    pub knee_deg: Vec<f64>,
+    pub hip_deg: Vec<f64>,
+}
+
+pub fn read_imu_angles(path: &Path) -> Option<ImuAngleSeries> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n);
+    let (ct, ck, ch) = (col("t_s")?, col("knee_deg")?, col("hip_deg")?);
+    let mut s = ImuAngleSeries::default();
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let get = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok());
+        let Some(t) = get(ct) else { continue };
+        s.t_s.push(t);
+        s.knee_deg.push(get(ck).unwrap_or(f64::NAN));
+        s.hip_deg.push(get(ch).unwrap_or(f64::NAN));
+    }
+    (!s.t_s.is_empty()).then_some(s)
 }
 
 impl RunData {
@@ -274,6 +303,7 @@ pub fn load_run(dir: &Path) -> Result<RunData, String> {
         video,
         kicks,
         opened_note,
+        imu_angles: read_imu_angles(&dir.join(crate::run::imu::IMU_ANGLES_FILE)),
     })
 }
 

@@ -327,6 +327,18 @@ pub fn headline_rows(v: &Value) -> Vec<(&'static str, String)> {
     ]
 }
 
+/// Mean ± sd over the result's kicks of a per-kick key.
+pub fn per_kick(v: &Value, key: &str) -> Option<(f64, f64, usize)> {
+    let xs: Vec<f64> = v
+        .get("kicks")?
+        .as_array()?
+        .iter()
+        .filter_map(|k| k.get(key).and_then(Value::as_f64))
+        .collect();
+    let m = crate::analysis::stats::mean_sd(xs.iter().copied())?;
+    Some((m.mean, m.sd, xs.len()))
+}
+
 /// The feedback screen's results column: progress while a solve of this
 /// run runs, the results with a picker between labelled solves, and the
 /// re-solve form.
@@ -394,6 +406,26 @@ pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
                         ui.label(k);
                         ui.strong(x);
                         ui.end_row();
+                    }
+                });
+            ui.small("per kick (mean ± sd)");
+            egui::Grid::new("per-kick")
+                .num_columns(2)
+                .striped(true)
+                .show(ui, |ui| {
+                    for (k, key, unit, d) in [
+                        ("thrust", "mean_thrust_n", "N", 1),
+                        ("peak thrust", "peak_thrust_n", "N", 0),
+                        ("W_O", "work_out_j", "J", 1),
+                        ("W_M", "muscle_work_j", "J", 0),
+                        ("largest activity", "mean_max_activity", "", 2),
+                        ("Strouhal", "strouhal", "", 2),
+                    ] {
+                        if let Some((m, sd, n)) = per_kick(v, key) {
+                            ui.label(k);
+                            ui.label(format!("{m:.d$} ± {sd:.d$} {unit} ({n} kicks)"));
+                            ui.end_row();
+                        }
                     }
                 });
             if let Some(notes) = v.get("notes").and_then(Value::as_array) {

@@ -13,6 +13,8 @@ pub const VELOCITY_COLOR: egui::Color32 = egui::Color32::from_rgb(30, 110, 220);
 pub const FORCE_COLOR: egui::Color32 = egui::Color32::from_rgb(220, 90, 30);
 pub const THRUST_COLOR: egui::Color32 = egui::Color32::from_rgb(30, 150, 70);
 pub const ACTIVITY_COLOR: egui::Color32 = egui::Color32::from_rgb(150, 60, 190);
+pub const IMU_KNEE_COLOR: egui::Color32 = egui::Color32::from_rgb(20, 150, 160);
+pub const IMU_HIP_COLOR: egui::Color32 = egui::Color32::from_rgb(200, 40, 90);
 
 /// Statistics over an operator-chosen span.
 #[derive(Debug, Clone, PartialEq)]
@@ -88,8 +90,10 @@ impl TraceState {
     }
 }
 
-/// A plot row: name, axis label, colour, times and values.
-type Row<'a> = (&'a str, &'a str, egui::Color32, &'a [f64], &'a [f64]);
+/// A line: name, colour, times and values.
+type Series<'a> = (&'a str, egui::Color32, &'a [f64], &'a [f64]);
+/// A plot row: its id, axis label and lines.
+type Row<'a> = (&'a str, &'a str, Vec<Series<'a>>);
 
 /// Draws the velocity and force plots of `run`, linked in time, and the
 /// solver's thrust and largest muscle activity when `results` are given.
@@ -110,40 +114,57 @@ pub fn show(
         (
             "velocity",
             "velocity (m/s)",
-            VELOCITY_COLOR,
-            &run.sig.t_s,
-            &run.sig.velocity_m_s,
+            vec![(
+                "velocity",
+                VELOCITY_COLOR,
+                &run.sig.t_s,
+                &run.sig.velocity_m_s,
+            )],
         ),
         (
             "force",
             "total force (N)",
-            FORCE_COLOR,
-            &run.sig.t_s,
-            &run.sig.force_total_n,
+            vec![("force", FORCE_COLOR, &run.sig.t_s, &run.sig.force_total_n)],
         ),
     ];
+    if let Some(a) = &run.imu_angles {
+        rows.push((
+            "imu",
+            "IMU joint angle (deg)",
+            vec![
+                ("knee (IMU)", IMU_KNEE_COLOR, &a.t_s, &a.knee_deg),
+                ("hip (IMU)", IMU_HIP_COLOR, &a.t_s, &a.hip_deg),
+            ],
+        ));
+    }
     if let Some(r) = results {
         if !r.thrust_n.is_empty() {
             rows.push((
-                "thrust (Lighthill)",
+                "thrust",
                 "thrust (N)",
-                THRUST_COLOR,
-                &r.thrust_t_s,
-                &r.thrust_n,
+                vec![(
+                    "thrust (Lighthill)",
+                    THRUST_COLOR,
+                    &r.thrust_t_s,
+                    &r.thrust_n,
+                )],
             ));
         }
         if !r.max_activity.is_empty() {
             rows.push((
-                "largest muscle activity",
                 "activity",
-                ACTIVITY_COLOR,
-                &r.activity_t_s,
-                &r.max_activity,
+                "largest muscle activity",
+                vec![(
+                    "largest activity",
+                    ACTIVITY_COLOR,
+                    &r.activity_t_s,
+                    &r.max_activity,
+                )],
             ));
         }
     }
     let h = (height / rows.len() as f32 - 4.0).max(70.0);
-    for (k, (label, unit, color, t, y)) in rows.into_iter().enumerate() {
+    for (k, (label, unit, lines)) in rows.into_iter().enumerate() {
         let resp = Plot::new((id, label))
             .height(h)
             .link_axis(group, [true, false])
@@ -158,12 +179,14 @@ pub fn show(
             .y_axis_label(unit)
             .legend(Legend::default())
             .show(ui, |p| {
-                let pts = decimate(t, y, view.0, view.1, 1500);
-                p.line(
-                    Line::new(label.to_string(), PlotPoints::from(pts))
-                        .color(color)
-                        .width(1.5),
-                );
+                for (name, color, t, y) in lines {
+                    let pts = decimate(t, y, view.0, view.1, 1500);
+                    p.line(
+                        Line::new(name.to_string(), PlotPoints::from(pts))
+                            .color(color)
+                            .width(1.5),
+                    );
+                }
                 if let Some((a, b)) = st.span {
                     p.span(
                         Span::new("mean window", a..=b)
