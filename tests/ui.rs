@@ -475,6 +475,12 @@ fn exports_png_svg_and_spreadsheet() {
     let session = root.join("2026-01-01_s");
     let (dir, _) = run_with_video(&session);
     synthetic_run(&session, "R-two", 2.0, 1.0);
+    // A solved run carries its headline results into the spreadsheet.
+    std::fs::write(
+        dir.join("results.json"),
+        r#"{"valid": true, "mean_thrust_n": 99.1, "propulsive_efficiency": 0.174}"#,
+    )
+    .unwrap();
     let run = poolside::ui::rundata::load_run(&dir).unwrap();
     let fig = poolside::ui::export::FeedbackFigure::of(&run, 101.0, Some((101.0, 105.0)));
     let out = root.join("exports");
@@ -507,6 +513,13 @@ fn exports_png_svg_and_spreadsheet() {
     assert_eq!(header[9], "mean velocity (m/s)");
     let runs: Vec<String> = range.rows().skip(1).map(|r| r[1].to_string()).collect();
     assert!(runs.contains(&"R-video".to_string()) && runs.contains(&"R-two".to_string()));
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (ct, ce) = (col("mean thrust (N)"), col("propulsive efficiency"));
+    for r in range.rows().skip(1) {
+        let solved = r[1].to_string() == "R-video";
+        assert_eq!(r[ct].to_string(), if solved { "99.1" } else { "" });
+        assert_eq!(r[ce].to_string(), if solved { "0.174" } else { "" });
+    }
     let csv = poolside::ui::export::run_csv(&dir, "R-video", &out).unwrap();
     assert!(std::fs::read_to_string(csv).unwrap().starts_with("t_s,"));
     let clip = poolside::ui::export::video_clip(&dir, "R-video", &out).unwrap();

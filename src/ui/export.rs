@@ -268,7 +268,7 @@ pub fn video_clip(dir: &Path, run_id: &str, out: &Path) -> Result<PathBuf, Strin
     Ok(to)
 }
 
-pub const XLSX_COLUMNS: [&str; 22] = [
+pub const XLSX_COLUMNS: [&str; 32] = [
     "session",
     "run",
     "athlete",
@@ -291,6 +291,30 @@ pub const XLSX_COLUMNS: [&str; 22] = [
     "window from (s)",
     "window to (s)",
     "window mean velocity (m/s)",
+    "mean thrust (N)",
+    "peak thrust (N)",
+    "useful work W_O (J)",
+    "muscle work W_M (J)",
+    "propulsive efficiency",
+    "Strouhal number",
+    "kick frequency (Hz)",
+    "kick amplitude (m)",
+    "mean largest activity",
+    "cost per metre C_S (J/m)",
+];
+
+/// results.json keys of the solver columns, in [`XLSX_COLUMNS`] order.
+const XLSX_RESULT_KEYS: [&str; 10] = [
+    "mean_thrust_n",
+    "peak_thrust_n",
+    "work_out_j",
+    "muscle_work_j",
+    "propulsive_efficiency",
+    "strouhal",
+    "kick_frequency_hz",
+    "kick_amplitude_m",
+    "mean_max_activity",
+    "cost_of_transport_j_per_m",
 ];
 
 /// The database as a spreadsheet: one row per run, headline figures.
@@ -347,6 +371,18 @@ pub fn database_xlsx(entries: &[RunEntry], path: &Path) -> Result<(), String> {
             ws.write_number(r, 20, w.to_s).map_err(e)?;
             if let Some(v) = w.mean_velocity_m_s {
                 ws.write_number(r, 21, v).map_err(e)?;
+            }
+        }
+        // The default solve's headline figures, where the run was solved.
+        if let Some(res) = super::rundata::read_results(&en.dir) {
+            for (k, key) in XLSX_RESULT_KEYS.iter().enumerate() {
+                if let Some(v) = res
+                    .get(*key)
+                    .and_then(serde_json::Value::as_f64)
+                    .filter(|x| x.is_finite())
+                {
+                    ws.write_number(r, (22 + k) as u16, v).map_err(e)?;
+                }
             }
         }
     }
