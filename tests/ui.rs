@@ -516,7 +516,7 @@ fn exports_png_svg_and_spreadsheet() {
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
     let (ct, ce) = (col("mean thrust (N)"), col("propulsive efficiency"));
     for r in range.rows().skip(1) {
-        let solved = r[1].to_string() == "R-video";
+        let solved = r[1] == "R-video";
         assert_eq!(r[ct].to_string(), if solved { "99.1" } else { "" });
         assert_eq!(r[ce].to_string(), if solved { "0.174" } else { "" });
     }
