@@ -160,60 +160,82 @@ fn small_amplitude_limit_through_the_command_line() {
     }
 }
 
+/// Issue 6: the thesis's own thrust observations (ch. 5, appendix B.1) on
+/// the virtual swimmer's presets, from its true points through the whole
+/// chain. Tolerances and why:
+/// - mean thrust "of order 100 N": within a factor two of 99.1 N (T1) and
+///   86.8 N (T2). Lighthill's mean thrust is set by the added mass at the
+///   toes, `∝ s(0)²`, and the default body's toe breadth is not from a
+///   measured athlete (docs/validation-thrust.md);
+/// - peak thrust "several hundred newtons": the mean of the kicks' peaks
+///   within two of the thesis's standard deviations of 841 ± 247 N (T1) and
+///   1031 ± 275 N (T2);
+/// - foot share of the net thrust (thesis 95.5 %, 92.3 %) above 90 %; a
+///   periodic kick puts all of it on the foot (each strip's momentum term
+///   averages to zero over whole cycles), so up to 105 % for the few
+///   percent that the swimmer's slow speed drift leaves;
+/// - two positive thrust peaks in every kick, the larger while the knee
+///   extends, and the extension phase delivering most of the positive
+///   impulse (thesis 82.6 % and 83.2 %; asserted > 60 %).
 #[test]
-fn thesis_observations_on_the_t1_swimmer() {
-    let input = synthetic_solve_input(10);
-    let out = solve(&input).unwrap();
-    let r = &out.lighthill;
-    let foot = out.thrust_share("foot").unwrap_or(f64::NAN);
-    let peaks: Vec<usize> = out.kicks.iter().map(|k| k.positive_thrust_peaks).collect();
-    let in_ext = out
-        .kicks
-        .iter()
-        .filter(|k| k.largest_peak_in_knee_extension == Some(true))
-        .count();
-    let ext_share: Vec<f64> = out
-        .kicks
-        .iter()
-        .filter_map(|k| k.knee_extension_impulse_share)
-        .collect();
-    let kick_peaks: Vec<f64> = out.kicks.iter().filter_map(|k| k.peak_thrust_n).collect();
-    let mean_kick_peak = kick_peaks.iter().sum::<f64>() / kick_peaks.len() as f64;
-    println!(
-        "t1 truth: mean thrust {:.1} N, peak {:.1} N (mean kick peak {:.1} N), side force mean {:.1} N, W_O {:.1} J, Froude {:.3}, foot share {:.4}",
-        r.mean_thrust_n,
-        r.peak_thrust_n,
-        mean_kick_peak,
-        r.mean_side_force_n,
-        r.work_out_j,
-        r.froude_efficiency.unwrap_or(f64::NAN),
-        foot
-    );
-    for s in &r.segments {
-        println!("  {:<10} share {:?}", s.name, s.thrust_share);
-    }
-    println!(
-        "positive peaks per kick {peaks:?}; largest in knee extension in {in_ext} of {} kicks; knee-extension share of positive impulse {:?}",
-        out.kicks.len(),
-        ext_share
+fn thesis_observations_on_the_swimmer_presets() {
+    use poolside::bench::synthetic_solve_input_for;
+    use poolside::sim::swimmer::Technique;
+    for (tech, mean_n, peak_n, peak_sd_n) in [
+        (Technique::T1, 99.1, 841.0, 247.0),
+        (Technique::T2, 86.8, 1031.0, 275.0),
+    ] {
+        let mut input = synthetic_solve_input_for(10, tech);
+        input.settings.muscles = false;
+        let out = solve(&input).unwrap();
+        let r = &out.lighthill;
+        let foot = out.thrust_share("foot").unwrap_or(f64::NAN);
+        let peaks: Vec<usize> = out.kicks.iter().map(|k| k.positive_thrust_peaks).collect();
+        let in_ext = out
+            .kicks
             .iter()
-            .map(|x| (x * 1000.0).round() / 1000.0)
-            .collect::<Vec<_>>()
-    );
-    println!(
-        "f {:.4} Hz, A {:.4} m, V {:.4} m/s, St {:.4}",
-        out.kick_frequency_hz.unwrap(),
-        out.kick_amplitude_m.unwrap(),
-        out.mean_velocity_m_s.unwrap(),
-        out.strouhal.unwrap()
-    );
-    // What holds on the current virtual swimmer (see docs/validation-thrust.md):
-    // the chain runs over ten whole kicks and St matches Table 5.1. The
-    // thesis's thrust observations (mean ~99 N, peak ~841 N, 95.5 % from the
-    // foot) do NOT hold: its t1 kinematics give a negative mean thrust.
-    assert!(out.kicks.len() >= 9);
-    assert!((out.strouhal.unwrap() - 0.955).abs() < 0.03);
-    assert!(r.mean_thrust_n.is_finite() && r.peak_thrust_n > 0.0);
+            .filter(|k| k.largest_peak_in_knee_extension == Some(true))
+            .count();
+        let ext_share: Vec<f64> = out
+            .kicks
+            .iter()
+            .filter_map(|k| k.knee_extension_impulse_share)
+            .collect();
+        let kick_peaks: Vec<f64> = out.kicks.iter().filter_map(|k| k.peak_thrust_n).collect();
+        let mean_kick_peak = kick_peaks.iter().sum::<f64>() / kick_peaks.len() as f64;
+        let mean_ext_share = ext_share.iter().sum::<f64>() / ext_share.len() as f64;
+        println!(
+            "{tech} truth: mean thrust {:.1} N, peak {:.1} N (mean kick peak {:.1} N), W_O {:.1} J, foot share {:.4}",
+            r.mean_thrust_n, r.peak_thrust_n, mean_kick_peak, r.work_out_j, foot
+        );
+        println!(
+            "  positive peaks per kick {peaks:?}; largest in knee extension in {in_ext} of {} kicks; knee-extension share of positive impulse {mean_ext_share:.3}",
+            out.kicks.len(),
+        );
+        println!(
+            "  f {:.4} Hz, A {:.4} m, V {:.4} m/s, St {:.4}",
+            out.kick_frequency_hz.unwrap(),
+            out.kick_amplitude_m.unwrap(),
+            out.mean_velocity_m_s.unwrap(),
+            out.strouhal.unwrap()
+        );
+        assert!(out.kicks.len() >= 9, "{tech}");
+        let st = if tech == Technique::T1 { 0.955 } else { 0.96 };
+        assert!((out.strouhal.unwrap() - st).abs() < 0.03, "{tech}");
+        assert!(
+            r.mean_thrust_n > mean_n / 2.0 && r.mean_thrust_n < 2.0 * mean_n,
+            "{tech}: mean thrust {}",
+            r.mean_thrust_n
+        );
+        assert!(
+            (mean_kick_peak - peak_n).abs() < 2.0 * peak_sd_n,
+            "{tech}: mean kick peak {mean_kick_peak}"
+        );
+        assert!((0.9..1.05).contains(&foot), "{tech}: foot share {foot}");
+        assert!(peaks.iter().all(|&p| p == 2), "{tech}: {peaks:?}");
+        assert_eq!(in_ext, out.kicks.len(), "{tech}");
+        assert!(mean_ext_share > 0.6, "{tech}: {mean_ext_share}");
+    }
 }
 
 #[test]

@@ -485,11 +485,20 @@ impl VirtualSwimmer {
     }
 
     /// Joint-angle Fourier coefficients of each technique, before the
-    /// amplitude scale that sets the toe's excursion (about 1 for these).
-    /// The downkick is hip flexion with knee extension, the ankle's
-    /// plantarflexion following the knee; the trunk and pelvis lead, so the
-    /// wave runs head to toe. T1 swings the knee most (about 16–55°), T2
-    /// moves the trunk and pelvis twice as much with a smaller knee range.
+    /// amplitude scale that sets the toe's excursion (0.74–0.85 for these).
+    /// The trunk and pelvis lead, so the wave runs head to toe; the downkick
+    /// is hip flexion with knee extension. Phases follow the thesis's own
+    /// description of its athlete (ch. 5 and appendix B.1): each cycle
+    /// starts where the toes are most posterior and the knee most flexed,
+    /// the knee then extends until it is straight as the toes sweep
+    /// anteriorly, and recovers by flexing; the larger thrust peak comes "as
+    /// the knee and hip joints begin to extend". So the knee's greatest
+    /// flexion is placed at the toe's turning point (within 0.03 of a cycle),
+    /// and a second harmonic makes the extension the quicker phase (0.45
+    /// of the cycle). The foot trails like a flexible fin: the ankle is most
+    /// plantarflexed late in the downkick, pushed back by the water, and
+    /// least in the upkick. T1 swings the knee most (about 17–49°), T2 moves
+    /// the trunk and pelvis twice as much with a smaller knee range.
     fn technique_series(t: Technique) -> Vec<(Joint, AngleSeries)> {
         match t {
             Technique::T1 => vec![
@@ -503,11 +512,11 @@ impl VirtualSwimmer {
                 ),
                 (
                     Joint::Knee,
-                    AngleSeries::new(36.0, &[(19.0, 190.0), (3.0, 120.0)]),
+                    AngleSeries::new(36.0, &[(19.0, 110.0), (4.0, 30.0)]),
                 ),
                 (
                     Joint::Ankle,
-                    AngleSeries::new(-62.0, &[(8.0, 230.0), (2.0, 200.0)]),
+                    AngleSeries::new(-62.0, &[(8.0, 80.0), (2.0, 260.0)]),
                 ),
             ],
             Technique::T2 => vec![
@@ -521,11 +530,11 @@ impl VirtualSwimmer {
                 ),
                 (
                     Joint::Knee,
-                    AngleSeries::new(30.0, &[(15.0, 190.0), (3.0, 110.0)]),
+                    AngleSeries::new(30.0, &[(15.0, 110.0), (3.0, 30.0)]),
                 ),
                 (
                     Joint::Ankle,
-                    AngleSeries::new(-60.0, &[(8.0, 230.0), (2.0, 190.0)]),
+                    AngleSeries::new(-60.0, &[(8.0, 80.0), (2.0, 250.0)]),
                 ),
             ],
         }
@@ -722,6 +731,79 @@ mod tests {
         // Underwater.
         for q in p.points {
             assert!(q[1] < 0.0);
+        }
+    }
+
+    /// The ISB sign the solver's `largest_peak_in_knee_extension` rests on:
+    /// knee flexion is positive and takes the heel posterior (up, for the
+    /// prone swimmer), so extension is the knee angle falling.
+    #[test]
+    fn knee_flexion_is_positive_and_lifts_the_heel_when_prone() {
+        let l = SegmentLengths::from_height(1.8);
+        let straight = JointAngles {
+            shoulder: PI,
+            ..Default::default()
+        };
+        let bent = JointAngles {
+            knee: 0.5,
+            ..straight
+        };
+        // Global z of the ankle relative to the hip: z = −X (anterior).
+        let ankle_z = |j: &JointAngles| {
+            -landmarks_anatomical(&l, &segment_angles(j))[Landmark::Ankle.index()][0]
+        };
+        assert!(ankle_z(&straight).abs() < 1e-9);
+        let lift = ankle_z(&bent);
+        assert!((lift - l.shank_m * 0.5f64.sin()).abs() < 1e-9, "{lift}");
+        let back = joint_angles_from_segments(&segment_angles(&bent));
+        assert!((back.knee - 0.5).abs() < 1e-12);
+    }
+
+    /// The thesis's phase relations (see `technique_series`): the knee is
+    /// most flexed where the toes turn at their most posterior (highest,
+    /// prone) point, extends in less than half the cycle, and the ankle is
+    /// most plantarflexed while the knee extends. 0.04 of a cycle is a
+    /// third of one 25 fps video frame of a 2.75 Hz kick (thesis §4.2).
+    #[test]
+    fn kick_phases_follow_the_thesis() {
+        for tech in [Technique::T1, Technique::T2] {
+            let sw = VirtualSwimmer::new(SwimmerParams::preset(tech, 4));
+            let period = 1.0 / sw.params.kick_frequency_hz;
+            let n = 720;
+            let at = |i: usize| i as f64 / n as f64 * period;
+            let arg = |f: &dyn Fn(usize) -> f64, max: bool| {
+                (0..n)
+                    .max_by(|&a, &b| {
+                        let (x, y) = (f(a), f(b));
+                        if max {
+                            x.total_cmp(&y)
+                        } else {
+                            y.total_cmp(&x)
+                        }
+                    })
+                    .unwrap()
+            };
+            let toe = |i: usize| sw.pose(at(i)).get(Landmark::ToeTip)[1];
+            let knee = |i: usize| sw.joint_angles(at(i)).knee;
+            let ankle = |i: usize| sw.joint_angles(at(i)).ankle;
+            let cycles = |from: usize, to: usize| ((to + n - from) % n) as f64 / n as f64;
+            let (toe_top, knee_max, knee_min) =
+                (arg(&toe, true), arg(&knee, true), arg(&knee, false));
+            let lead = cycles(knee_max, toe_top).min(cycles(toe_top, knee_max));
+            assert!(
+                lead <= 0.04,
+                "{tech}: knee max flexion {lead} cycles from the toe's turn"
+            );
+            let extension = cycles(knee_max, knee_min);
+            assert!(
+                (0.35..0.5).contains(&extension),
+                "{tech}: extension lasts {extension} of the cycle"
+            );
+            let pointed = cycles(knee_max, arg(&ankle, false));
+            assert!(
+                pointed < extension,
+                "{tech}: ankle most plantarflexed {pointed} cycles after the knee's greatest flexion"
+            );
         }
     }
 
