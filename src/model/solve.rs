@@ -738,7 +738,8 @@ fn kick_result(
             .filter(|&&(i, is_peak)| is_peak && clipped[i] > 0.0)
             .count();
     }
-    // Knee angular velocity at a time, from the frames (central differences).
+    // Knee angular velocity at a time: the difference across the frame
+    // interval that holds it (ISB flexion positive, so extension is < 0).
     let knee_rate = |t: f64| -> Option<f64> {
         let n = frame_t.len();
         if n < 3 {
