@@ -410,16 +410,16 @@ pub fn tracking(frames: usize) -> Result<(), String> {
     use crate::video::tracking::{MARKED, TrackerSettings, detect, render_exposure, track};
     let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
     let rs = RenderSettings {
-        blur_samples: 3,
+        motion_blur: true,
         noise_sd: 2.0,
         ..Default::default()
     };
     let fps = 50.0;
     let mut rng = Rng::new(7);
-    let (mut img, mut scratch) = (RgbImage::new(rs.width, rs.height), Vec::new());
-    let mut jpegs = Vec::new();
+    let (mut img, mut scratch) = (RgbImage::new(rs.width, rs.height), Default::default());
+    let (mut jpegs, mut t_mid) = (Vec::new(), Vec::new());
     for k in 0..frames.max(3) {
-        render_exposure(
+        let t = render_exposure(
             &sw,
             1.0 + (k + 1) as f64 / fps,
             fps,
@@ -428,6 +428,7 @@ pub fn tracking(frames: usize) -> Result<(), String> {
             &mut scratch,
             &mut img,
         );
+        t_mid.push(t);
         jpegs.push(img.encode_jpeg(85).map_err(|e| e.to_string())?);
     }
     let ts = TrackerSettings::default();
@@ -447,8 +448,7 @@ pub fn tracking(frames: usize) -> Result<(), String> {
     let n = jpegs.len() as f64;
     let mut se = 0.0;
     let mut cnt = 0.0;
-    for (k, f) in tr.frames.iter().enumerate() {
-        let t = 1.0 + (k as f64 + 0.5) / fps;
+    for (f, &t) in tr.frames.iter().zip(&t_mid) {
         let v = view_at(&sw, t, &rs);
         let pose = sw.pose(t);
         for l in MARKED {

@@ -590,7 +590,7 @@ pub fn start_camera(
         cfg.render.width = c.width as usize;
         cfg.render.height = c.height as usize;
         cfg.render.led_px = (c.width as f64 - 40.0, 36.0, 9.0);
-        cfg.render.blur_samples = if c.blur { 3 } else { 1 };
+        cfg.render.motion_blur = c.blur;
         cfg.render.noise_sd = c.noise;
         cfg.render.interlaced = c.interlace;
         cfg.render.led_visible = !c.hide_led;

@@ -26,22 +26,22 @@ struct Filmed {
 fn film(frames: usize, seed: u64) -> Filmed {
     let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, seed));
     let rs = RenderSettings {
-        blur_samples: 3,
+        motion_blur: true,
         noise_sd: 2.0,
         ..Default::default()
     };
     let mut rng = Rng::new(seed ^ 0xF11);
-    let (mut img, mut scratch) = (RgbImage::new(rs.width, rs.height), Vec::new());
+    let (mut img, mut scratch) = (RgbImage::new(rs.width, rs.height), Default::default());
     let ts = TrackerSettings::default();
     let mut dets = Vec::new();
     let mut t_mid = Vec::new();
     for k in 0..frames {
         let end = T0 + (k + 1) as f64 / FPS;
-        render_exposure(&sw, end, FPS, &rs, &mut rng, &mut scratch, &mut img);
+        let mid = render_exposure(&sw, end, FPS, &rs, &mut rng, &mut scratch, &mut img);
         let jpeg = img.encode_jpeg(85).unwrap();
         let decoded = RgbImage::decode_jpeg(&jpeg).unwrap();
         dets.push(detect(&decoded, &ts));
-        t_mid.push(end - 0.5 / FPS);
+        t_mid.push(mid);
     }
     let tracked = track(&dets, &ts);
     Filmed {

@@ -179,50 +179,36 @@ fn send(events: &Sender<CameraEvent>, e: CameraEvent, stats: &mut CameraStats) {
     }
 }
 
-/// Renders one exposure: motion blur averages sub-exposures; interlacing
-/// exposes even and odd lines half a frame apart; the LED shows the lit
-/// fraction of each exposure.
+/// Renders one exposure: with motion blur the sensor integrates the scene
+/// over the shutter time; interlacing exposes even and odd lines half a
+/// frame apart; the LED shows the lit fraction of each exposure.
 fn expose(
     sw: &VirtualSwimmer,
     cfg: &SyntheticCameraConfig,
     end_s: f64,
     led: &LedLine,
     rng: &mut Rng,
-    scratch: &mut Vec<RgbImage>,
+    scratch: &mut render::ExposureScratch,
     out: &mut RgbImage,
 ) {
     let period = 1.0 / cfg.fps;
     let r = &cfg.render;
     let fields: &[(f64, f64)] = if r.interlaced {
-        &[
-            (end_s - period, end_s - period / 2.0),
-            (end_s - period / 2.0, end_s),
-        ]
+        &[(end_s - period / 2.0, period / 2.0), (end_s, period / 2.0)]
     } else {
-        &[(end_s - period, end_s)]
+        &[(end_s, period)]
     };
     let mut field_imgs = Vec::with_capacity(2);
-    for &(a, b) in fields {
-        let n = r.blur_samples.max(1);
+    for &(field_end, field_period) in fields {
+        let (a, b) = render::exposure_window(field_end, field_period, r);
         let f = if r.led_visible {
             led.lit_fraction(a, b)
         } else {
             0.0
         };
-        if n == 1 {
-            let mut img = RgbImage::new(r.width, r.height);
-            render::render(sw, 0.5 * (a + b), f, r, &mut img);
-            field_imgs.push(img);
-        } else {
-            scratch.resize_with(n, || RgbImage::new(r.width, r.height));
-            for (k, img) in scratch.iter_mut().enumerate() {
-                let t = a + (k as f64 + 0.5) / n as f64 * (b - a);
-                render::render(sw, t, f, r, img);
-            }
-            let mut img = RgbImage::new(r.width, r.height);
-            render::average_into(scratch, &mut img);
-            field_imgs.push(img);
-        }
+        let mut img = RgbImage::new(r.width, r.height);
+        render::render_exposure(sw, a, b, f, r, scratch, &mut img);
+        field_imgs.push(img);
     }
     if r.interlaced {
         render::interlace(&field_imgs[0], &field_imgs[1], out);
@@ -254,11 +240,7 @@ fn synthetic_loop(
             format: format!(
                 "rendered{}{}",
                 if r.interlaced { ", interlaced" } else { "" },
-                if r.blur_samples > 1 {
-                    ", motion blur"
-                } else {
-                    ""
-                }
+                if r.motion_blur { ", motion blur" } else { "" }
             ),
             latency_calibration_ms: Some(cfg.latency_s * 1e3),
         }),
@@ -266,7 +248,7 @@ fn synthetic_loop(
     );
     let mut rng = Rng::new(cfg.seed).fork(0xCA3);
     let mut img = RgbImage::new(r.width, r.height);
-    let mut scratch = Vec::new();
+    let mut scratch = render::ExposureScratch::default();
     // Exposure k ends at (k + 1) · period in swimmer time.
     let first = (start.elapsed().as_secs_f64() / period).ceil() as u64;
     let mut k = first;

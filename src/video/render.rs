@@ -22,8 +22,18 @@ pub struct RenderSettings {
     pub led_px: (f64, f64, f64),
     /// Sensor noise, standard deviation in grey levels.
     pub noise_sd: f64,
-    /// Sub-exposure renders averaged for motion blur (1: none).
-    pub blur_samples: usize,
+    /// Motion blur: the image integrates the scene over the exposure, as a
+    /// sensor does (false: the scene frozen at mid-exposure, as by a flash).
+    pub motion_blur: bool,
+    /// Shutter time as a fraction of the frame (or field) period; the
+    /// exposure ends at the frame's end. 1: shutter open all the frame, the
+    /// longest a camera can expose (a PAL camera with its shutter off).
+    pub exposure_fraction: f64,
+    /// Largest image motion of any landmark between consecutive
+    /// sub-exposures, pixels: sub-samples are spaced this finely, so a
+    /// marker's smear is continuous (its copies overlap by far more than a
+    /// pixel) and the sampling ripple is a small fraction of a grey step.
+    pub blur_step_px: f64,
     /// Odd and even lines exposed half a frame apart (PAL-style).
     pub interlaced: bool,
 }
@@ -37,7 +47,9 @@ impl Default for RenderSettings {
             led_visible: true,
             led_px: (600.0, 36.0, 9.0),
             noise_sd: 0.0,
-            blur_samples: 1,
+            motion_blur: false,
+            exposure_fraction: 1.0,
+            blur_step_px: 0.5,
             interlaced: false,
         }
     }
@@ -172,31 +184,15 @@ fn background(view: &View, s: &RenderSettings, img: &mut RgbImage) {
     }
 }
 
-/// A capsule from `a` to `b` with radii tapering from `ra` to `rb` (pixels).
+/// A capsule from `a` to `b` with radii tapering from `ra` to `rb` (pixels):
+/// the convex hull of the two end discs.
 fn capsule(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], ra: f64, rb: f64, c: [u8; 3]) {
-    let r = ra.max(rb);
-    let (x0, x1) = (
-        (a[0].min(b[0]) - r).floor().max(0.0) as usize,
-        (a[0].max(b[0]) + r).ceil().max(0.0) as usize,
-    );
-    let (y0, y1) = (
-        (a[1].min(b[1]) - r).floor().max(0.0) as usize,
-        (a[1].max(b[1]) + r).ceil().max(0.0) as usize,
-    );
-    let (x1, y1) = (x1.min(img.width), y1.min(img.height));
-    let d = [b[0] - a[0], b[1] - a[1]];
-    let len2 = (d[0] * d[0] + d[1] * d[1]).max(1e-12);
-    for y in y0..y1 {
-        for x in x0..x1 {
-            let p = [x as f64 + 0.5 - a[0], y as f64 + 0.5 - a[1]];
-            let t = ((p[0] * d[0] + p[1] * d[1]) / len2).clamp(0.0, 1.0);
-            let q = [p[0] - t * d[0], p[1] - t * d[1]];
-            let rr = ra + t * (rb - ra);
-            if q[0] * q[0] + q[1] * q[1] <= rr * rr {
-                img.set(x, y, c);
-            }
+    let (w, h) = (img.width, img.height);
+    hull_spans(a, b, ra, rb, w, h, |y, x0, x1| {
+        for px in img.data[(y * w + x0) * 3..(y * w + x1 + 1) * 3].chunks_exact_mut(3) {
+            px.copy_from_slice(&c);
         }
-    }
+    });
 }
 
 fn disk(img: &mut RgbImage, c: [f64; 2], r: f64, colour: [u8; 3]) {
@@ -223,12 +219,275 @@ fn draw_led(fraction: f64, s: &RenderSettings, img: &mut RgbImage) {
     disk(img, [cx, cy], r, c);
 }
 
-/// Averages `frames` (same size) into `out`.
-pub fn average_into(frames: &[RgbImage], out: &mut RgbImage) {
-    let n = frames.len().max(1) as u32;
-    for i in 0..out.data.len() {
-        let s: u32 = frames.iter().map(|f| f.data[i] as u32).sum();
-        out.data[i] = ((s + n / 2) / n) as u8;
+/// The exposure of the frame (or field) whose period of `period_s` ends at
+/// `end_s`: the shutter closes at the period's end and is open for
+/// `exposure_fraction` of it.
+pub fn exposure_window(end_s: f64, period_s: f64, s: &RenderSettings) -> (f64, f64) {
+    (
+        end_s - period_s * s.exposure_fraction.clamp(0.0, 1.0),
+        end_s,
+    )
+}
+
+/// The instant a frame's positions belong to: mid-exposure. The centroid of
+/// a marker's smear is its mean position over the exposure, which differs
+/// from the mid-exposure position by T²/24 times its acceleration (about
+/// 0.3 px for the t1 toe at T = 1/50 s).
+pub fn mid_exposure_s(end_s: f64, period_s: f64, s: &RenderSettings) -> f64 {
+    let (a, b) = exposure_window(end_s, period_s, s);
+    0.5 * (a + b)
+}
+
+/// Fewest sub-exposures: a pixel's share of each colour is counted in
+/// steps of 1/n, so 48 keeps the time quantisation of the largest contrast
+/// in the scene (marker on suit, 235 levels) under 5 grey levels, near the
+/// sensor noise, even when nothing moves fast.
+const MIN_SUBSAMPLES: usize = 48;
+
+/// Per-pixel tallies for [`render_exposure`], kept between frames.
+#[derive(Debug, Default)]
+pub struct ExposureScratch {
+    /// Sub-exposures in which the pixel saw suit / a marker.
+    suit_n: Vec<u16>,
+    marker_n: Vec<u16>,
+    /// Background weight (1 plain, 0.8 grout, 0.25 lane line) summed over
+    /// the sub-exposures in which the swimmer hid the pixel.
+    hidden_bg: Vec<f32>,
+    /// Marks the pixel as touched in this frame and by which layer in which
+    /// sub-exposure (`base + 2k + 1` suit, `base + 2k + 2` marker), so the
+    /// tallies never need clearing.
+    stamp: Vec<u32>,
+    base: u32,
+}
+
+/// Renders what the sensor integrates over the exposure `[a_s, b_s]`: the
+/// scene sampled at sub-exposures spaced so that no landmark moves more
+/// than `blur_step_px` between them (so the smear is continuous, not a
+/// row of ghost copies), the background scrolling with the buggy and the
+/// swimmer moving over it, averaged. Without `motion_blur`, the scene at
+/// mid-exposure. `led_fraction` is the lit fraction of the exposure.
+pub fn render_exposure(
+    sw: &VirtualSwimmer,
+    a_s: f64,
+    b_s: f64,
+    led_fraction: f64,
+    s: &RenderSettings,
+    scratch: &mut ExposureScratch,
+    img: &mut RgbImage,
+) {
+    if !s.motion_blur || b_s <= a_s {
+        render(sw, 0.5 * (a_s + b_s), led_fraction, s, img);
+        return;
+    }
+    let (w, h) = (s.width, s.height);
+    let at = |t: f64| -> [[f64; 2]; 10] {
+        let v = view_at(sw, t, s);
+        sw.pose(t).points.map(|p| v.to_px(p, s))
+    };
+    // The fastest landmark's path through the image sets the sub-sampling.
+    const PROBES: usize = 16;
+    let probes: Vec<[[f64; 2]; 10]> = (0..=PROBES)
+        .map(|i| at(a_s + (b_s - a_s) * i as f64 / PROBES as f64))
+        .collect();
+    let path = (0..10)
+        .map(|l| {
+            probes
+                .windows(2)
+                .map(|p| d2(p[0][l], p[1][l]).sqrt())
+                .sum::<f64>()
+        })
+        .fold(0.0, f64::max);
+    let n = ((path / s.blur_step_px.max(0.05)).ceil() as usize + 1).clamp(MIN_SUBSAMPLES, 2048);
+
+    let sc = scratch;
+    if sc.stamp.len() != w * h {
+        *sc = ExposureScratch {
+            suit_n: vec![0; w * h],
+            marker_n: vec![0; w * h],
+            hidden_bg: vec![0.0; w * h],
+            stamp: vec![0; w * h],
+            base: 1,
+        };
+    }
+    if sc.base as u64 + 2 * n as u64 + 2 >= u32::MAX as u64 {
+        sc.stamp.fill(0);
+        sc.base = 1;
+    }
+    let base = sc.base;
+
+    // Rows: colour and the time-invariant lane line and grout rows (the
+    // buggy keeps its depth); columns: grout as the floor scrolls by.
+    let tile_m = 0.25;
+    let grout = |m: f64| (m / tile_m).rem_euclid(1.0) * tile_m < 0.012;
+    let v0 = view_at(sw, a_s, s);
+    let row_kind: Vec<Option<f32>> = (0..h)
+        .map(|y| {
+            let z = v0.centre_z_m - (y as f64 - h as f64 / 2.0) / v0.px_per_m;
+            if (z + 1.7).abs() < 0.06 {
+                Some(0.25)
+            } else if grout(z) {
+                Some(0.8)
+            } else {
+                None
+            }
+        })
+        .collect();
+    let mut grout_n = vec![0u32; w];
+    let mut col_k = vec![1.0f32; w];
+    let radii = segment_radii(sw.params.height_m);
+    for k in 0..n {
+        let t = a_s + (k as f64 + 0.5) / n as f64 * (b_s - a_s);
+        let view = view_at(sw, t, s);
+        for (x, c) in col_k.iter_mut().enumerate() {
+            let xm = view.centre_x_m + (x as f64 - w as f64 / 2.0) / view.px_per_m;
+            *c = if grout(xm) {
+                grout_n[x] += 1;
+                0.8
+            } else {
+                1.0
+            };
+        }
+        let pose = sw.pose(t);
+        let px = |l: Landmark| view.to_px(pose.get(l), s);
+        let pm = view.px_per_m;
+        let (suit_mark, marker_mark) = (base + 2 * k as u32 + 1, base + 2 * k as u32 + 2);
+        let mut cover = |y: usize, x0: usize, x1: usize, marker: bool| {
+            let bg_row = row_kind[y];
+            for x in x0..=x1 {
+                let i = y * w + x;
+                let st = sc.stamp[i];
+                if st < base {
+                    sc.suit_n[i] = 0;
+                    sc.marker_n[i] = 0;
+                    sc.hidden_bg[i] = 0.0;
+                }
+                let bg = bg_row.unwrap_or(col_k[x]);
+                if !marker {
+                    if st < suit_mark {
+                        sc.stamp[i] = suit_mark;
+                        sc.suit_n[i] += 1;
+                        sc.hidden_bg[i] += bg;
+                    }
+                } else if st < marker_mark {
+                    if st == suit_mark {
+                        sc.suit_n[i] -= 1;
+                    } else {
+                        sc.hidden_bg[i] += bg;
+                    }
+                    sc.stamp[i] = marker_mark;
+                    sc.marker_n[i] += 1;
+                }
+            }
+        };
+        for &(a, b, ra, rb) in &radii {
+            hull_spans(px(a), px(b), ra * pm, rb * pm, w, h, |y, x0, x1| {
+                cover(y, x0, x1, false)
+            });
+        }
+        let r = MARKER_RADIUS_M * pm;
+        for l in MARKED {
+            let c = px(l);
+            hull_spans(c, c, r, r, w, h, |y, x0, x1| cover(y, x0, x1, true));
+        }
+    }
+    sc.base = base + 2 * n as u32 + 2;
+
+    let nf = n as f32;
+    let suit: [f32; 3] = SUIT.map(|v| v as f32);
+    let marker: [f32; 3] = MARKER.map(|v| v as f32);
+    for y in 0..h {
+        let depth_frac = y as f32 / h as f32;
+        let bc: [f32; 3] =
+            std::array::from_fn(|c| WATER_TOP[c] + (WATER_DEEP[c] - WATER_TOP[c]) * depth_frac);
+        let row = &mut img.data[y * w * 3..(y + 1) * w * 3];
+        for (x, p) in row.chunks_exact_mut(3).enumerate() {
+            let i = y * w + x;
+            let mut bg = match row_kind[y] {
+                Some(k) => k * nf,
+                None => nf - 0.2 * grout_n[x] as f32,
+            };
+            let (mut ns, mut nm) = (0.0, 0.0);
+            if sc.stamp[i] >= base {
+                bg -= sc.hidden_bg[i];
+                ns = sc.suit_n[i] as f32;
+                nm = sc.marker_n[i] as f32;
+            }
+            for c in 0..3 {
+                let v = (bc[c] * bg + suit[c] * ns + marker[c] * nm) / nf;
+                p[c] = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    if s.led_visible {
+        draw_led(led_fraction, s, img);
+    }
+}
+
+fn d2(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
+}
+
+/// The convex hull of the discs at `a` (radius `ra`) and `b` (`rb`), a
+/// tapered capsule, as rows of pixel centres inside it: `f(y, x0, x1)`,
+/// clipped to the image. The hull is convex, so each row is one run: the
+/// span of the two discs' chords and the tangent quadrilateral's.
+fn hull_spans(
+    a: [f64; 2],
+    b: [f64; 2],
+    ra: f64,
+    rb: f64,
+    w: usize,
+    h: usize,
+    mut f: impl FnMut(usize, usize, usize),
+) {
+    let d = d2(a, b).sqrt();
+    let quad = (d > (ra - rb).abs() + 1e-9).then(|| {
+        let u = [(b[0] - a[0]) / d, (b[1] - a[1]) / d];
+        let nrm = [-u[1], u[0]];
+        let sn = (ra - rb) / d;
+        let cs = (1.0 - sn * sn).max(0.0).sqrt();
+        let dir = |sgn: f64| [sgn * cs * nrm[0] + sn * u[0], sgn * cs * nrm[1] + sn * u[1]];
+        let (p, m) = (dir(1.0), dir(-1.0));
+        [
+            [a[0] + ra * p[0], a[1] + ra * p[1]],
+            [b[0] + rb * p[0], b[1] + rb * p[1]],
+            [b[0] + rb * m[0], b[1] + rb * m[1]],
+            [a[0] + ra * m[0], a[1] + ra * m[1]],
+        ]
+    });
+    let y_lo = (a[1] - ra).min(b[1] - rb);
+    let y_hi = (a[1] + ra).max(b[1] + rb);
+    let y0 = ((y_lo - 0.5).ceil() as i64).max(0);
+    let y1 = ((y_hi - 0.5).floor() as i64).min(h as i64 - 1);
+    for y in y0..=y1 {
+        let yc = y as f64 + 0.5;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (c, r) in [(a, ra), (b, rb)] {
+            let dy = yc - c[1];
+            if dy.abs() <= r {
+                let half = (r * r - dy * dy).sqrt();
+                lo = lo.min(c[0] - half);
+                hi = hi.max(c[0] + half);
+            }
+        }
+        if let Some(q) = &quad {
+            for e in 0..4 {
+                let (p0, p1) = (q[e], q[(e + 1) % 4]);
+                if (p0[1] - yc) * (p1[1] - yc) <= 0.0 && p0[1] != p1[1] {
+                    let x = p0[0] + (yc - p0[1]) * (p1[0] - p0[0]) / (p1[1] - p0[1]);
+                    lo = lo.min(x);
+                    hi = hi.max(x);
+                }
+            }
+        }
+        if lo > hi {
+            continue;
+        }
+        let x0 = ((lo - 0.5).ceil() as i64).max(0);
+        let x1 = ((hi - 0.5).floor() as i64).min(w as i64 - 1);
+        if x0 <= x1 {
+            f(y as usize, x0 as usize, x1 as usize);
+        }
     }
 }
 
@@ -289,6 +548,97 @@ mod tests {
             let c = img.get(p[0] as usize, p[1] as usize);
             assert!(c.iter().all(|&v| v < 40), "{l:?} marker not black: {c:?}");
         }
+    }
+
+    #[test]
+    fn hull_spans_fill_exactly_the_hull_of_the_two_discs() {
+        let mut rng = Rng::new(5);
+        for _ in 0..40 {
+            let a = [rng.range(5.0, 95.0), rng.range(5.0, 75.0)];
+            let b = [rng.range(5.0, 95.0), rng.range(5.0, 75.0)];
+            let (ra, rb) = (rng.range(0.5, 15.0), rng.range(0.5, 15.0));
+            let mut inside = vec![false; 100 * 80];
+            hull_spans(a, b, ra, rb, 100, 80, |y, x0, x1| {
+                for x in x0..=x1 {
+                    assert!(!inside[y * 100 + x], "pixel filled twice");
+                    inside[y * 100 + x] = true;
+                }
+            });
+            // The hull is the union of the discs interpolated between the
+            // two: distance to it by a fine search over the blend.
+            for y in 0..80 {
+                for x in 0..100 {
+                    let p = [x as f64 + 0.5, y as f64 + 0.5];
+                    let m = (0..=2000)
+                        .map(|i| {
+                            let l = i as f64 / 2000.0;
+                            let c = [a[0] + l * (b[0] - a[0]), a[1] + l * (b[1] - a[1])];
+                            d2(p, c).sqrt() - (ra + l * (rb - ra))
+                        })
+                        .fold(f64::INFINITY, f64::min);
+                    if m.abs() > 0.01 {
+                        assert_eq!(inside[y * 100 + x], m < 0.0, "{p:?} {a:?} {b:?} {ra} {rb}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The exposure is the time average of the instantaneous scene: the
+    /// adaptive sub-sampling agrees with a brute-force average of 1000
+    /// sharp renders (so the smear is continuous, not ghost copies).
+    #[test]
+    fn a_blurred_exposure_is_the_time_average_of_the_scene() {
+        let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
+        let s = RenderSettings {
+            motion_blur: true,
+            ..Default::default()
+        };
+        let mut worst = (0.0f64, 0.0);
+        for end in [1.02, 1.13, 1.29] {
+            let (a, b) = exposure_window(end, 0.02, &s);
+            let mut img = RgbImage::new(s.width, s.height);
+            render_exposure(
+                &sw,
+                a,
+                b,
+                0.0,
+                &s,
+                &mut ExposureScratch::default(),
+                &mut img,
+            );
+            let n = 1000;
+            let mut acc = vec![0.0f64; img.data.len()];
+            let mut one = RgbImage::new(s.width, s.height);
+            for k in 0..n {
+                render(
+                    &sw,
+                    a + (k as f64 + 0.5) / n as f64 * (b - a),
+                    0.0,
+                    &s,
+                    &mut one,
+                );
+                for (x, &v) in acc.iter_mut().zip(&one.data) {
+                    *x += v as f64 / n as f64;
+                }
+            }
+            let (mut se, mut max) = (0.0, 0.0f64);
+            for (x, &v) in acc.iter().zip(&img.data) {
+                let e = v as f64 - x;
+                se += e * e;
+                max = max.max(e.abs());
+            }
+            let rms = (se / acc.len() as f64).sqrt();
+            worst = (worst.0.max(max), f64::max(worst.1, rms));
+        }
+        println!(
+            "blur vs dense average: max {:.2}, rms {:.3} grey levels",
+            worst.0, worst.1
+        );
+        // Grey levels: the sharp renders truncate where the blur rounds
+        // (up to 1 everywhere, 0.5 on average), plus the 1/n quantisation
+        // of coverage by sub-sampling (≤ 235/48 at a marker's edge).
+        assert!(worst.0 < 8.0 && worst.1 < 1.0, "{worst:?}");
     }
 
     #[test]

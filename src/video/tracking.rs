@@ -292,7 +292,9 @@ pub fn detect(img: &RgbImage, s: &TrackerSettings) -> Detection {
                     if frac[i] >= s.grow_fraction {
                         continue;
                     }
-                    if suit[i] > 0.5 {
+                    // Any real share of suit: a fast foot's suit smears
+                    // thin around its marker, water holds none.
+                    if suit[i] > 0.2 {
                         on += 1;
                     } else {
                         off += 1;
@@ -503,14 +505,20 @@ struct Track {
 }
 
 impl Track {
+    /// Constant acceleration from three measured positions (a marker on a
+    /// kicking leg curves: about 2 px of error a frame for the t1 toe, where
+    /// constant velocity would be off by 7); constant velocity while
+    /// coasting, since an acceleration taken from predictions compounds.
     fn predict(&self) -> Option<[f64; 2]> {
         let h = &self.hist;
         let n = h.len();
         match n {
             0 => None,
             1 => Some(h[0]),
-            _ if self.misses > 1 => Some(h[n - 1]),
-            2 => Some([2.0 * h[1][0] - h[0][0], 2.0 * h[1][1] - h[0][1]]),
+            _ if n == 2 || self.misses > 0 => Some([
+                2.0 * h[n - 1][0] - h[n - 2][0],
+                2.0 * h[n - 1][1] - h[n - 2][1],
+            ]),
             _ => {
                 let (a, b, c) = (h[n - 1], h[n - 2], h[n - 3]);
                 Some([
@@ -529,65 +537,280 @@ impl Track {
     }
 }
 
-/// One frame's assignment: k-means on marker mass around the predictions.
-/// A blob near one centre only goes to it whole (so the ghost copies of a
-/// marker that motion blur leaves stay together); a blob within reach of
-/// two centres, or heavy enough for two markers, is split pixel by pixel.
-/// Returns per landmark (centre, mass, shared).
-fn assign(
-    blobs: &[Blob],
-    pred: &[[f64; 2]],
-    gate: &[f64],
-    expected: f64,
-) -> Vec<Option<([f64; 2], f64, bool)>> {
-    let k = pred.len();
-    let mut centres: Vec<[f64; 2]> = pred.to_vec();
-    let mut out: Vec<Option<([f64; 2], f64, bool)>> = vec![None; k];
-    for _ in 0..4 {
-        let mut acc = vec![[0.0f64; 3]; k];
-        let mut shared = vec![false; k];
-        for b in blobs {
-            let mut near: Vec<(usize, f64)> = (0..k)
-                .filter(|&j| centres[j][0].is_finite())
-                .map(|j| (j, d2(b.centre, centres[j]).sqrt()))
-                .filter(|&(j, d)| d <= gate[j])
-                .collect();
-            if near.is_empty() {
-                continue;
+/// A blob, or one marker's share of a blob that holds several.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    centre: [f64; 2],
+    mass: f64,
+    shared: bool,
+}
+
+/// Candidates for one frame: blobs heavy enough to be a marker (specks of
+/// noise and compression are not); a blob heavy enough for several markers
+/// whose predictions lie on it is split between them pixel by pixel
+/// (k-means seeded at the predictions), which is how the hip cluster's
+/// markers come apart when motion blur merges them.
+fn candidates(blobs: &[Blob], pred: &[[f64; 2]], expected: f64) -> Vec<Candidate> {
+    let reach = (expected / std::f64::consts::PI).sqrt() + 3.0;
+    let mut out = Vec::new();
+    for b in blobs {
+        if b.mass < 0.35 * expected {
+            continue;
+        }
+        let k = (b.mass / expected).round() as usize;
+        let mut near: Vec<(usize, f64)> = Vec::new();
+        if k >= 2 {
+            for (j, p) in pred.iter().enumerate() {
+                if !p[0].is_finite() {
+                    continue;
+                }
+                let d = b
+                    .pixels
+                    .iter()
+                    .map(|&(x, y, _)| d2(*p, [x as f64 + 0.5, y as f64 + 0.5]))
+                    .fold(f64::INFINITY, f64::min)
+                    .sqrt();
+                if d <= reach {
+                    near.push((j, d));
+                }
             }
             near.sort_by(|a, b| a.1.total_cmp(&b.1));
-            if b.mass < 1.5 * expected {
-                let j = near[0].0;
-                acc[j][0] += b.mass * b.centre[0];
-                acc[j][1] += b.mass * b.centre[1];
-                acc[j][2] += b.mass;
-                continue;
-            }
+            near.truncate(k);
+        }
+        if near.len() < 2 {
+            out.push(Candidate {
+                centre: b.centre,
+                mass: b.mass,
+                shared: false,
+            });
+            continue;
+        }
+        let mut centres: Vec<[f64; 2]> = near.iter().map(|&(j, _)| pred[j]).collect();
+        let mut acc = vec![[0.0f64; 3]; centres.len()];
+        for _ in 0..6 {
+            acc.iter_mut().for_each(|a| *a = [0.0; 3]);
             for &(x, y, w) in &b.pixels {
                 let p = [x as f64 + 0.5, y as f64 + 0.5];
-                let j = near
-                    .iter()
-                    .min_by(|a, c| d2(p, centres[a.0]).total_cmp(&d2(p, centres[c.0])))
-                    .map(|a| a.0)
-                    .unwrap_or(near[0].0);
+                let j = (0..centres.len())
+                    .min_by(|&i, &k| d2(p, centres[i]).total_cmp(&d2(p, centres[k])))
+                    .unwrap_or(0);
                 let w = w as f64;
                 acc[j][0] += w * p[0];
                 acc[j][1] += w * p[1];
                 acc[j][2] += w;
-                shared[j] = true;
+            }
+            for (c, a) in centres.iter_mut().zip(&acc) {
+                if a[2] > 0.0 {
+                    *c = [a[0] / a[2], a[1] / a[2]];
+                }
             }
         }
-        for j in 0..k {
-            out[j] = (acc[j][2] > 0.3 * expected).then(|| {
-                let c = [acc[j][0] / acc[j][2], acc[j][1] / acc[j][2]];
-                (c, acc[j][2], shared[j])
-            });
-            if let Some((c, _, _)) = out[j] {
-                centres[j] = c;
+        for (c, a) in centres.iter().zip(&acc) {
+            if a[2] >= 0.35 * expected {
+                out.push(Candidate {
+                    centre: *c,
+                    mass: a[2],
+                    shared: true,
+                });
             }
         }
     }
     out
+}
+
+/// Minimum-cost assignment of rows to distinct columns (`rows ≤ columns`),
+/// the Hungarian method; returns each row's column.
+fn hungarian(cost: &[Vec<f64>]) -> Vec<usize> {
+    let n = cost.len();
+    let m = cost.first().map_or(0, |r| r.len());
+    let (mut u, mut v) = (vec![0.0; n + 1], vec![0.0; m + 1]);
+    let (mut p, mut way) = (vec![0usize; m + 1], vec![0usize; m + 1]);
+    for i in 1..=n {
+        p[0] = i;
+        let mut j0 = 0;
+        let mut minv = vec![f64::INFINITY; m + 1];
+        let mut used = vec![false; m + 1];
+        loop {
+            used[j0] = true;
+            let i0 = p[j0];
+            let (mut delta, mut j1) = (f64::INFINITY, 0);
+            for j in 1..=m {
+                if !used[j] {
+                    let cur = cost[i0 - 1][j - 1] - u[i0] - v[j];
+                    if cur < minv[j] {
+                        minv[j] = cur;
+                        way[j] = j0;
+                    }
+                    if minv[j] < delta {
+                        delta = minv[j];
+                        j1 = j;
+                    }
+                }
+            }
+            for j in 0..=m {
+                if used[j] {
+                    u[p[j]] += delta;
+                    v[j] -= delta;
+                } else {
+                    minv[j] -= delta;
+                }
+            }
+            j0 = j1;
+            if p[j0] == 0 {
+                break;
+            }
+        }
+        loop {
+            let j1 = way[j0];
+            p[j0] = p[j1];
+            j0 = j1;
+            if j0 == 0 {
+                break;
+            }
+        }
+    }
+    let mut out = vec![usize::MAX; n];
+    for j in 1..=m {
+        if p[j] != 0 {
+            out[p[j] - 1] = j - 1;
+        }
+    }
+    out
+}
+
+/// Marker pairs whose image distance a rigid body keeps (indices into
+/// [`MARKED`]): the leg segments, the three pelvis markers, trunk and arm.
+/// Their lengths are read off the first still frame, not assumed.
+const LINKS: [(usize, usize); 9] = [
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (4, 3),
+    (5, 3),
+    (4, 5),
+    (6, 3),
+    (7, 6),
+    (8, 7),
+];
+/// The leg chain outward from the hip: a coasted leg marker keeps its
+/// segment length from its (already placed) parent.
+const LEG: [(usize, usize); 3] = [(2, 3), (1, 2), (0, 1)];
+/// The pelvis cluster, rigid: hip, pelvis lower, pelvis upper.
+const PELVIS: [usize; 3] = [3, 4, 5];
+
+/// A link is broken when its length is off by more than this: a wrong
+/// assignment moves a marker by a marker spacing or more, while blur
+/// shortens a rotating segment's mean length by well under 1 %.
+fn link_tolerance(len: f64) -> f64 {
+    (0.1 * len).max(4.0)
+}
+
+/// Per marker in one frame: centre, mass, shared.
+type Measurement = Option<([f64; 2], f64, bool)>;
+
+/// One frame's assignment: candidates to markers by minimum total cost,
+/// the normalised distance from the prediction plus the rigid links'
+/// length errors against the partners' predictions (a marker may stay
+/// unassigned at the cost of a gate's distance); then the links checked
+/// between the assigned: of a broken link's two ends the one further from
+/// its prediction is dropped.
+fn assign_frame(
+    cands: &[Candidate],
+    pred: &[[f64; 2]],
+    gate: &[f64],
+    sigma: &[f64],
+    misses: &[usize],
+    links: &[f64],
+) -> Vec<Measurement> {
+    let k = pred.len();
+    let nc = cands.len();
+    const BIG: f64 = 1e12;
+    let cost: Vec<Vec<f64>> = (0..k)
+        .map(|j| {
+            let mut row = vec![BIG; nc + k];
+            if pred[j][0].is_finite() {
+                for (c, cand) in cands.iter().enumerate() {
+                    let d = d2(pred[j], cand.centre).sqrt();
+                    if d > gate[j] {
+                        continue;
+                    }
+                    // Distances to the link partners' predictions should
+                    // be their lengths: this keeps a marker off its
+                    // neighbour's blob when its own is faint or hidden.
+                    let mut link_cost = 0.0;
+                    for (li, &(a, b)) in LINKS.iter().enumerate() {
+                        let other = if a == j {
+                            b
+                        } else if b == j {
+                            a
+                        } else {
+                            continue;
+                        };
+                        if pred[other][0].is_finite() {
+                            let e = d2(cand.centre, pred[other]).sqrt() - links[li];
+                            let tol = link_tolerance(links[li]) * (1.0 + misses[other] as f64);
+                            link_cost += (e / tol).powi(2);
+                        }
+                    }
+                    row[c] = (d / sigma[j]).powi(2) + link_cost;
+                }
+            }
+            row[nc + j] = (gate[j] / sigma[j]).powi(2);
+            row
+        })
+        .collect();
+    let cols = hungarian(&cost);
+    let mut out: Vec<Measurement> = (0..k)
+        .map(|j| {
+            let c = cols[j];
+            (c < nc && cost[j][c] < BIG).then(|| (cands[c].centre, cands[c].mass, cands[c].shared))
+        })
+        .collect();
+    loop {
+        let mut worst: Option<(usize, f64)> = None;
+        for (li, &(a, b)) in LINKS.iter().enumerate() {
+            let (Some(pa), Some(pb)) = (out[a], out[b]) else {
+                continue;
+            };
+            let err = (d2(pa.0, pb.0).sqrt() - links[li]).abs();
+            if err > link_tolerance(links[li]) {
+                let off = |j: usize, p: [f64; 2]| d2(p, pred[j]).sqrt() / sigma[j];
+                let drop = if off(a, pa.0) >= off(b, pb.0) { a } else { b };
+                let score = err / link_tolerance(links[li]);
+                if worst.is_none_or(|w| score > w.1) {
+                    worst = Some((drop, score));
+                }
+            }
+        }
+        match worst {
+            Some((j, _)) => out[j] = None,
+            None => break,
+        }
+    }
+    out
+}
+
+/// Rotation and translation taking template points `q` onto `p` (two or
+/// more pairs, least squares).
+fn rigid_fit(q: &[[f64; 2]], p: &[[f64; 2]]) -> ([f64; 2], [f64; 2], [f64; 2]) {
+    let n = q.len() as f64;
+    let cq = [
+        q.iter().map(|v| v[0]).sum::<f64>() / n,
+        q.iter().map(|v| v[1]).sum::<f64>() / n,
+    ];
+    let cp = [
+        p.iter().map(|v| v[0]).sum::<f64>() / n,
+        p.iter().map(|v| v[1]).sum::<f64>() / n,
+    ];
+    let (mut sc, mut ss) = (0.0, 0.0);
+    for (a, b) in q.iter().zip(p) {
+        let (x, y) = (a[0] - cq[0], a[1] - cq[1]);
+        let (u, v) = (b[0] - cp[0], b[1] - cp[1]);
+        sc += x * u + y * v;
+        ss += x * v - y * u;
+    }
+    let th = ss.atan2(sc);
+    (cq, cp, [th.cos(), th.sin()])
 }
 
 /// Tracks a sequence of detections.
@@ -638,6 +861,12 @@ pub fn track(detections: &[Detection], s: &TrackerSettings) -> TrackResult {
     masses.sort_by(f64::total_cmp);
     let expected = masses[masses.len() / 2].max(3.0);
 
+    let links: Vec<f64> = LINKS
+        .iter()
+        .map(|&(a, b)| d2(start[a].centre, start[b].centre).sqrt())
+        .collect();
+    let pelvis_template: Vec<[f64; 2]> = PELVIS.iter().map(|&j| start[j].centre).collect();
+
     let run = |range: Box<dyn Iterator<Item = usize>>, frames: &mut Vec<FrameTrack>| {
         let mut tracks: Vec<Track> = vec![Track::default(); MARKED.len()];
         for (k, b) in start.iter().enumerate() {
@@ -664,33 +893,71 @@ pub fn track(detections: &[Detection], s: &TrackerSettings) -> TrackResult {
                         }
                 })
                 .collect();
-            let result = assign(&detections[f].blobs, &pred, &gate, expected);
-            for (k, l) in MARKED.iter().enumerate() {
-                let i = l.index();
-                match result[k] {
+            let cands = candidates(&detections[f].blobs, &pred, expected);
+            let misses: Vec<usize> = tracks.iter().map(|t| t.misses).collect();
+            let meas = assign_frame(&cands, &pred, &gate, &sigma, &misses, &links);
+            let mut pts: Vec<TrackedPoint> = (0..MARKED.len())
+                .map(|k| match meas[k] {
                     Some((c, mass, shared)) => {
                         let r = mass / expected;
                         let cm = r.min(1.0 / r).clamp(0.0, 1.0).sqrt();
                         let dd = d2(pred[k], c).sqrt();
                         let cd = (-0.5 * (dd / sigma[k]).powi(2)).exp();
                         let conf = cm * cd * if shared { 0.85 } else { 1.0 };
-                        frames[f].points[i] = TrackedPoint {
+                        TrackedPoint {
                             px: c,
                             confidence: conf.clamp(0.0, 1.0),
                             predicted: false,
-                        };
-                        tracks[k].push(c, true);
-                    }
-                    None => {
-                        frames[f].points[i] = TrackedPoint {
-                            px: pred[k],
-                            confidence: 0.0,
-                            predicted: true,
-                        };
-                        if pred[k][0].is_finite() {
-                            tracks[k].push(pred[k], false);
                         }
                     }
+                    None => TrackedPoint {
+                        px: pred[k],
+                        confidence: 0.0,
+                        predicted: true,
+                    },
+                })
+                .collect();
+            // A lost pelvis marker from the other two: the cluster is rigid.
+            let seen: Vec<usize> = (0..3).filter(|&i| meas[PELVIS[i]].is_some()).collect();
+            if seen.len() == 2 {
+                let q: Vec<[f64; 2]> = seen.iter().map(|&i| pelvis_template[i]).collect();
+                let p: Vec<[f64; 2]> = seen.iter().map(|&i| pts[PELVIS[i]].px).collect();
+                let (cq, cp, [c, sn]) = rigid_fit(&q, &p);
+                let i = (0..3).find(|i| !seen.contains(i)).unwrap_or(0);
+                let t = pelvis_template[i];
+                let (x, y) = (t[0] - cq[0], t[1] - cq[1]);
+                let conf = 0.8
+                    * pts[PELVIS[seen[0]]]
+                        .confidence
+                        .min(pts[PELVIS[seen[1]]].confidence);
+                pts[PELVIS[i]] = TrackedPoint {
+                    px: [cp[0] + c * x - sn * y, cp[1] + sn * x + c * y],
+                    confidence: conf,
+                    predicted: false,
+                };
+            }
+            // A coasted leg marker keeps its segment's length from its parent.
+            for &(child, parent) in &LEG {
+                let (pc, pp) = (pts[child], pts[parent]);
+                if pc.predicted && pc.px[0].is_finite() && pp.px[0].is_finite() {
+                    let li = LINKS
+                        .iter()
+                        .position(|&l| l == (child, parent))
+                        .expect("leg links are links");
+                    let d = d2(pc.px, pp.px).sqrt();
+                    if d > 1e-6 {
+                        let k = links[li] / d;
+                        pts[child].px = [
+                            pp.px[0] + k * (pc.px[0] - pp.px[0]),
+                            pp.px[1] + k * (pc.px[1] - pp.px[1]),
+                        ];
+                    }
+                }
+            }
+            for (k, l) in MARKED.iter().enumerate() {
+                frames[f].points[l.index()] = pts[k];
+                if pts[k].px[0].is_finite() {
+                    tracks[k].push(pts[k].px, !pts[k].predicted);
                 }
             }
         }
@@ -746,33 +1013,24 @@ where
     Ok(track(&det, s))
 }
 
-/// Renders one exposure of the virtual swimmer as the synthetic camera does
-/// (exposure `[end_s − 1/fps, end_s]`, `blur_samples` sub-exposures
-/// averaged, sensor noise; not interlaced), for tests and benchmarks. The
-/// true positions belong to mid-exposure.
+/// Renders one frame of the virtual swimmer as the synthetic camera does
+/// (the frame period ends at `end_s`; exposure and blur as `rs` says;
+/// sensor noise; not interlaced), for tests and benchmarks. Returns the
+/// instant the true positions belong to: mid-exposure.
 pub fn render_exposure(
     sw: &crate::sim::swimmer::VirtualSwimmer,
     end_s: f64,
     fps: f64,
     rs: &crate::video::render::RenderSettings,
     rng: &mut crate::sim::rng::Rng,
-    scratch: &mut Vec<RgbImage>,
+    scratch: &mut crate::video::render::ExposureScratch,
     out: &mut RgbImage,
-) {
+) -> f64 {
     use crate::video::render;
-    let n = rs.blur_samples.max(1);
-    let period = 1.0 / fps;
-    if n == 1 {
-        render::render(sw, end_s - 0.5 * period, 0.0, rs, out);
-    } else {
-        scratch.resize_with(n, || RgbImage::new(rs.width, rs.height));
-        for (k, img) in scratch.iter_mut().enumerate() {
-            let t = end_s - period + (k as f64 + 0.5) / n as f64 * period;
-            render::render(sw, t, 0.0, rs, img);
-        }
-        render::average_into(scratch, out);
-    }
+    let (a, b) = render::exposure_window(end_s, 1.0 / fps, rs);
+    render::render_exposure(sw, a, b, 0.0, rs, scratch, out);
     render::add_noise(out, rs.noise_sd, rng);
+    0.5 * (a + b)
 }
 
 #[cfg(test)]
@@ -835,21 +1093,20 @@ mod debug {
     fn dump_blobs() {
         let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
         let rs = RenderSettings {
-            blur_samples: 3,
+            motion_blur: true,
             noise_sd: 2.0,
             ..Default::default()
         };
         let mut img = RgbImage::new(rs.width, rs.height);
         let mut rng = crate::sim::rng::Rng::new(3);
-        let mut sc = Vec::new();
+        let mut sc = Default::default();
         let mut dets = Vec::new();
         let mut truths = Vec::new();
         for k in 0..12 {
             let end = 0.7 + (k + 1) as f64 / 50.0;
-            render_exposure(&sw, end, 50.0, &rs, &mut rng, &mut sc, &mut img);
+            let t = render_exposure(&sw, end, 50.0, &rs, &mut rng, &mut sc, &mut img);
             let img = RgbImage::decode_jpeg(&img.encode_jpeg(85).unwrap()).unwrap();
             let d = detect(&img, &TrackerSettings::default());
-            let t = end - 0.01;
             let v = view_at(&sw, t, &rs);
             println!("frame {k} bbox {:?} blobs {}", d.bbox, d.blobs.len());
             let tr: Vec<[f64; 2]> = MARKED
@@ -884,6 +1141,50 @@ mod debug {
                     d2(p.px, truths[k][j]).sqrt()
                 );
             }
+        }
+    }
+}
+#[cfg(test)]
+mod motion_dump {
+    use super::*;
+    use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
+    use crate::video::render::{RenderSettings, view_at};
+    /// Figures only: image speeds and spacing of the markers on t1.
+    #[test]
+    #[ignore]
+    fn dump_marker_motion() {
+        let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
+        let rs = RenderSettings::default();
+        let at = |t: f64| {
+            let v = view_at(&sw, t, &rs);
+            sw.pose(t).points.map(|p| v.to_px(p, &rs))
+        };
+        let mut vmax = [0.0f64; 10];
+        let mut dmin = [[f64::INFINITY; 10]; 10];
+        for k in 0..400 {
+            let t = 1.0 + k as f64 * 0.005;
+            let (a, b) = (at(t), at(t + 0.02));
+            for l in 0..10 {
+                vmax[l] = vmax[l].max(d2(a[l], b[l]).sqrt());
+                for m in 0..10 {
+                    dmin[l][m] = dmin[l][m].min(d2(a[l], a[m]).sqrt());
+                }
+            }
+        }
+        for l in MARKED {
+            let i = l.index();
+            let near = MARKED
+                .iter()
+                .filter(|m| **m != l)
+                .map(|m| (dmin[i][m.index()], m.name()))
+                .fold((f64::INFINITY, ""), |a, b| if b.0 < a.0 { b } else { a });
+            println!(
+                "{:<13} max {:.1} px/frame, nearest {} at {:.1} px",
+                l.name(),
+                vmax[i],
+                near.1,
+                near.0
+            );
         }
     }
 }
