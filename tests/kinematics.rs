@@ -78,6 +78,17 @@ fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
             if q.confidence < LOW_CONFIDENCE {
                 low += 1;
             }
+            if std::env::var("TRACK_DEBUG").is_ok()
+                && (e2.sqrt() > 2.0 || q.confidence < LOW_CONFIDENCE)
+            {
+                println!(
+                    "  frame {k} {:?} err {:.2} conf {:.2} predicted {}",
+                    l,
+                    e2.sqrt(),
+                    q.confidence,
+                    q.predicted
+                );
+            }
         }
     }
     let n = f.tracked.frames.len() as f64;
@@ -201,6 +212,32 @@ fn a_hidden_marker_is_coasted_and_flagged_then_recovered() {
     }
     let tr = track(&dets, &ts);
     let ki = poolside::sim::swimmer::Landmark::Knee.index();
+    if std::env::var("TRACK_DEBUG").is_ok() {
+        println!("init {:?}", tr.init_frame);
+        for k in 0..22 {
+            let p = tr.frames[k].points[ki];
+            println!(
+                "  frame {k} knee {:.1?} truth {:.1?} conf {:.2} pred {}",
+                p.px, truth[k], p.confidence, p.predicted
+            );
+            let t = 1.0 + k as f64 / FPS;
+            let v = view_at(&sw, t, &rs);
+            for l in [
+                poolside::sim::swimmer::Landmark::Hip,
+                poolside::sim::swimmer::Landmark::PelvisLower,
+                poolside::sim::swimmer::Landmark::PelvisUpper,
+            ] {
+                let q = tr.frames[k].points[l.index()];
+                println!(
+                    "    {l:?} {:.1?} truth {:.1?} conf {:.2} pred {}",
+                    q.px,
+                    v.to_px(sw.pose(t).get(l), &rs),
+                    q.confidence,
+                    q.predicted
+                );
+            }
+        }
+    }
     for k in 15..18 {
         let p = tr.frames[k].points[ki];
         assert!(p.predicted && p.confidence < LOW_CONFIDENCE);

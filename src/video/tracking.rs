@@ -40,7 +40,14 @@ pub struct TrackerSettings {
     pub seed_fraction: f32,
     /// Marker fraction a blob grows into.
     pub grow_fraction: f32,
-    /// Search margin around the silhouette's box, pixels.
+    /// Fainter pixels a blob takes at its edge (above the noise), and how
+    /// many steps out.
+    pub flank_fraction: f32,
+    pub flank_px: usize,
+    /// Search margin around the silhouette's box, pixels: the box comes
+    /// from solid suit colour, which a fast foot smears below, so the margin
+    /// must reach past the ankle to the toe tip (foot length plus a frame's
+    /// motion: about 40 px at 640×480 for t1).
     pub roi_margin_px: usize,
     /// Largest distance from the prediction to accept a blob, pixels.
     pub gate_px: f64,
@@ -61,7 +68,9 @@ impl Default for TrackerSettings {
             suit_rgb: [245.0, 120.0, 20.0],
             seed_fraction: 0.28,
             grow_fraction: 0.27,
-            roi_margin_px: 14,
+            flank_fraction: 0.06,
+            flank_px: 3,
+            roi_margin_px: 48,
             gate_px: 45.0,
             elbow_ratio: 0.5115,
             head_right: None,
@@ -101,10 +110,37 @@ fn is_suit(p: &[u8], suit: [f32; 3]) -> bool {
 
 /// Finds the silhouette and the dark blobs of one frame.
 pub fn detect(img: &RgbImage, s: &TrackerSettings) -> Detection {
+    detect_with_fractions(img, s).0
+}
+
+/// Marker and suit fractions of the pixels in the search region (row-major,
+/// `w × h` from `(x0, y0)`), for inspection.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Fractions {
+    pub x0: usize,
+    pub y0: usize,
+    pub w: usize,
+    pub h: usize,
+    pub marker: Vec<f32>,
+    pub suit: Vec<f32>,
+}
+
+impl Fractions {
+    pub fn at(&self, x: usize, y: usize) -> Option<(f32, f32)> {
+        let (i, j) = (x.checked_sub(self.x0)?, y.checked_sub(self.y0)?);
+        (i < self.w && j < self.h).then(|| (self.marker[j * self.w + i], self.suit[j * self.w + i]))
+    }
+}
+
+/// [`detect`], also returning the fractions it read the blobs from.
+pub fn detect_with_fractions(
+    img: &RgbImage,
+    s: &TrackerSettings,
+) -> (Detection, Option<Fractions>) {
     let (w, h) = (img.width, img.height);
     let mut det = Detection::default();
     if w < 8 || h < 8 || img.data.len() != w * h * 3 {
-        return det;
+        return (det, None);
     }
     // 1. Silhouette: suit-coloured pixels.
     let (mut u0, mut v0, mut u1, mut v1) = (usize::MAX, usize::MAX, 0, 0);
@@ -128,7 +164,7 @@ pub fn detect(img: &RgbImage, s: &TrackerSettings) -> Detection {
         }
     }
     if n < 20 {
-        return det;
+        return (det, None);
     }
     det.bbox = Some([u0, v0, u1, v1]);
     det.silhouette_px = n;
@@ -308,7 +344,67 @@ pub fn detect(img: &RgbImage, s: &TrackerSettings) -> Detection {
             det.blobs.push(blob);
         }
     }
-    det
+
+    // 5. Flanks: a smeared marker's edges fall below the grow level (a
+    // marker moving three diameters in the exposure peaks at a third), and
+    // cutting them off biases the centroid towards where the smear is
+    // widest. Each blob takes the faint pixels within `flank_px` steps of
+    // it, nearest blob first; so few steps that a grout line, as dark as a
+    // faint smear, adds only a stub.
+    let mut owner = vec![u32::MAX; rw * rh];
+    let mut front: Vec<(usize, u32)> = Vec::new();
+    for (b, blob) in det.blobs.iter().enumerate() {
+        for &(x, y, _) in &blob.pixels {
+            let i = (y as usize - ry0) * rw + (x as usize - rx0);
+            owner[i] = b as u32;
+            front.push((i, b as u32));
+        }
+    }
+    for _ in 0..s.flank_px {
+        let mut next = Vec::new();
+        for &(i, b) in &front {
+            let (x, y) = (i % rw, i / rw);
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    if nx < 0 || ny < 0 || nx >= rw as i64 || ny >= rh as i64 {
+                        continue;
+                    }
+                    let j = ny as usize * rw + nx as usize;
+                    if owner[j] == u32::MAX && !seen[j] && frac[j] >= s.flank_fraction {
+                        owner[j] = b;
+                        next.push((j, b));
+                    }
+                }
+            }
+        }
+        for &(j, b) in &next {
+            let blob = &mut det.blobs[b as usize];
+            let w = frac[j].min(1.0);
+            blob.pixels
+                .push(((rx0 + j % rw) as u16, (ry0 + j / rw) as u16, w));
+        }
+        front = next;
+    }
+    for blob in &mut det.blobs {
+        let (mut m, mut mu, mut mv) = (0.0f64, 0.0f64, 0.0f64);
+        for &(x, y, w) in &blob.pixels {
+            m += w as f64;
+            mu += w as f64 * (x as f64 + 0.5);
+            mv += w as f64 * (y as f64 + 0.5);
+        }
+        blob.mass = m;
+        blob.centre = [mu / m, mv / m];
+    }
+    let f = Fractions {
+        x0: rx0,
+        y0: ry0,
+        w: rw,
+        h: rh,
+        marker: frac,
+        suit,
+    };
+    (det, Some(f))
 }
 
 /// One tracked point.
@@ -502,12 +598,14 @@ struct Track {
     /// Recent positions (newest last), measured or coasted.
     hist: Vec<[f64; 2]>,
     misses: usize,
+    /// Running mean square of the prediction's error, px².
+    innov2: Option<f64>,
 }
 
 impl Track {
     /// Constant acceleration from three measured positions (a marker on a
     /// kicking leg curves: about 2 px of error a frame for the t1 toe, where
-    /// constant velocity would be off by 7); constant velocity while
+    /// constant velocity would be off by 7); a slowing velocity while
     /// coasting, since an acceleration taken from predictions compounds.
     fn predict(&self) -> Option<[f64; 2]> {
         let h = &self.hist;
@@ -527,6 +625,21 @@ impl Track {
                 ])
             }
         }
+    }
+    /// How far off the prediction may be (px): twice its recent RMS error,
+    /// from the gate's 0.4 before there is a history, widening while coasting.
+    fn sigma(&self, gate_px: f64) -> f64 {
+        let rms = self.innov2.map_or(0.4 * gate_px, f64::sqrt);
+        let early = match self.hist.len() {
+            0 | 1 => 3.0,
+            2 => 1.5,
+            _ => 1.0,
+        };
+        (2.0 * rms).clamp(3.0, 0.4 * gate_px) * early * (1.0 + self.misses as f64)
+    }
+    fn learn(&mut self, err_px: f64, gate_px: f64) {
+        let prev = self.innov2.unwrap_or((0.4 * gate_px).powi(2));
+        self.innov2 = Some(0.8 * prev + 0.2 * err_px * err_px);
     }
     fn push(&mut self, p: [f64; 2], measured: bool) {
         self.hist.push(p);
@@ -705,13 +818,17 @@ fn link_tolerance(len: f64) -> f64 {
     (0.1 * len).max(4.0)
 }
 
+/// The cost of leaving a marker unassigned: a candidate is taken only
+/// within four of its prediction's sigmas (less the link errors).
+const MISS_COST: f64 = 16.0;
+
 /// Per marker in one frame: centre, mass, shared.
 type Measurement = Option<([f64; 2], f64, bool)>;
 
 /// One frame's assignment: candidates to markers by minimum total cost,
 /// the normalised distance from the prediction plus the rigid links'
 /// length errors against the partners' predictions (a marker may stay
-/// unassigned at the cost of a gate's distance); then the links checked
+/// unassigned at [`MISS_COST`]); then the links checked
 /// between the assigned: of a broken link's two ends the one further from
 /// its prediction is dropped.
 fn assign_frame(
@@ -725,37 +842,110 @@ fn assign_frame(
     let k = pred.len();
     let nc = cands.len();
     const BIG: f64 = 1e12;
+    let near = |j: usize| -> Vec<usize> {
+        if !pred[j][0].is_finite() {
+            return Vec::new();
+        }
+        (0..nc)
+            .filter(|&c| d2(pred[j], cands[c].centre).sqrt() <= gate[j])
+            .collect()
+    };
+    let dist_cost = |j: usize, c: usize| (d2(pred[j], cands[c].centre).sqrt() / sigma[j]).powi(2);
+    let link_cost = |li: usize, p: [f64; 2], q: [f64; 2], slack: usize| {
+        let e = d2(p, q).sqrt() - links[li];
+        (e / (link_tolerance(links[li]) * (1.0 + slack as f64))).powi(2)
+    };
+
+    // The pelvis markers first, jointly: they are closer together than a
+    // frame's motion can be, so one by one the nearest blob is often a
+    // neighbour's; as a rigid triple they are unambiguous.
+    let mut pelvis: [Option<usize>; 3] = [None; 3];
+    {
+        let opts: Vec<Vec<Option<usize>>> = PELVIS
+            .iter()
+            .map(|&j| {
+                let mut v: Vec<Option<usize>> = near(j).into_iter().map(Some).collect();
+                v.push(None);
+                v
+            })
+            .collect();
+        let mut best = f64::INFINITY;
+        for &a in &opts[0] {
+            for &b in &opts[1] {
+                for &c in &opts[2] {
+                    let pick = [a, b, c];
+                    let used: Vec<usize> = pick.iter().flatten().copied().collect();
+                    if (1..used.len()).any(|i| used[..i].contains(&used[i])) {
+                        continue;
+                    }
+                    let mut cost = 0.0;
+                    for (i, &j) in PELVIS.iter().enumerate() {
+                        cost += pick[i].map_or(MISS_COST, |c| dist_cost(j, c));
+                    }
+                    for (li, &(x, y)) in LINKS.iter().enumerate() {
+                        let (Some(ix), Some(iy)) = (
+                            PELVIS.iter().position(|&j| j == x),
+                            PELVIS.iter().position(|&j| j == y),
+                        ) else {
+                            continue;
+                        };
+                        if let (Some(cx), Some(cy)) = (pick[ix], pick[iy]) {
+                            cost += link_cost(li, cands[cx].centre, cands[cy].centre, 0);
+                        }
+                    }
+                    if cost < best {
+                        best = cost;
+                        pelvis = pick;
+                    }
+                }
+            }
+        }
+    }
+    let taken: Vec<usize> = pelvis.iter().flatten().copied().collect();
+    // Where a partner is: its blob if the pelvis step took one, else its
+    // prediction (with the slack its coasting earns).
+    let partner = |o: usize| -> Option<([f64; 2], usize)> {
+        if let Some(i) = PELVIS.iter().position(|&j| j == o)
+            && let Some(c) = pelvis[i]
+        {
+            return Some((cands[c].centre, 0));
+        }
+        pred[o][0].is_finite().then_some((pred[o], misses[o]))
+    };
     let cost: Vec<Vec<f64>> = (0..k)
         .map(|j| {
             let mut row = vec![BIG; nc + k];
-            if pred[j][0].is_finite() {
-                for (c, cand) in cands.iter().enumerate() {
-                    let d = d2(pred[j], cand.centre).sqrt();
-                    if d > gate[j] {
-                        continue;
-                    }
-                    // Distances to the link partners' predictions should
-                    // be their lengths: this keeps a marker off its
-                    // neighbour's blob when its own is faint or hidden.
-                    let mut link_cost = 0.0;
-                    for (li, &(a, b)) in LINKS.iter().enumerate() {
-                        let other = if a == j {
-                            b
-                        } else if b == j {
-                            a
-                        } else {
-                            continue;
-                        };
-                        if pred[other][0].is_finite() {
-                            let e = d2(cand.centre, pred[other]).sqrt() - links[li];
-                            let tol = link_tolerance(links[li]) * (1.0 + misses[other] as f64);
-                            link_cost += (e / tol).powi(2);
-                        }
-                    }
-                    row[c] = (d / sigma[j]).powi(2) + link_cost;
+            row[nc + j] = MISS_COST;
+            if let Some(i) = PELVIS.iter().position(|&p| p == j) {
+                // Settled above: its blob at no cost, or a miss.
+                match pelvis[i] {
+                    Some(c) => row[c] = 0.0,
+                    None => {}
                 }
+                return row;
             }
-            row[nc + j] = (gate[j] / sigma[j]).powi(2);
+            for c in near(j) {
+                if taken.contains(&c) {
+                    continue;
+                }
+                // Distances to the link partners should be their lengths:
+                // this keeps a marker off its neighbour's blob when its own
+                // is faint or hidden.
+                let mut lc = 0.0;
+                for (li, &(a, b)) in LINKS.iter().enumerate() {
+                    let other = if a == j {
+                        b
+                    } else if b == j {
+                        a
+                    } else {
+                        continue;
+                    };
+                    if let Some((q, slack)) = partner(other) {
+                        lc += link_cost(li, cands[c].centre, q, slack);
+                    }
+                }
+                row[c] = dist_cost(j, c) + lc;
+            }
             row
         })
         .collect();
@@ -881,18 +1071,7 @@ pub fn track(detections: &[Detection], s: &TrackerSettings) -> TrackResult {
                 .iter()
                 .map(|t| s.gate_px * (1.0 + 0.3 * t.misses.min(10) as f64))
                 .collect();
-            // Early in a track the prediction is poor: the distance counts less.
-            let sigma: Vec<f64> = tracks
-                .iter()
-                .map(|t| {
-                    0.4 * s.gate_px
-                        * match t.hist.len() {
-                            0 | 1 => 3.0,
-                            2 => 1.5,
-                            _ => 1.0,
-                        }
-                })
-                .collect();
+            let sigma: Vec<f64> = tracks.iter().map(|t| t.sigma(s.gate_px)).collect();
             let cands = candidates(&detections[f].blobs, &pred, expected);
             let misses: Vec<usize> = tracks.iter().map(|t| t.misses).collect();
             let meas = assign_frame(&cands, &pred, &gate, &sigma, &misses, &links);
@@ -902,7 +1081,9 @@ pub fn track(detections: &[Detection], s: &TrackerSettings) -> TrackResult {
                         let r = mass / expected;
                         let cm = r.min(1.0 / r).clamp(0.0, 1.0).sqrt();
                         let dd = d2(pred[k], c).sqrt();
-                        let cd = (-0.5 * (dd / sigma[k]).powi(2)).exp();
+                        // A wrong blob is a marker spacing off, more than
+                        // 5 px; the prediction's own spread adds to that.
+                        let cd = (-0.5 * (dd / (sigma[k] + 5.0)).powi(2)).exp();
                         let conf = cm * cd * if shared { 0.85 } else { 1.0 };
                         TrackedPoint {
                             px: c,
@@ -957,6 +1138,11 @@ pub fn track(detections: &[Detection], s: &TrackerSettings) -> TrackResult {
             for (k, l) in MARKED.iter().enumerate() {
                 frames[f].points[l.index()] = pts[k];
                 if pts[k].px[0].is_finite() {
+                    if let Some((c, _, _)) = meas[k]
+                        && pred[k][0].is_finite()
+                    {
+                        tracks[k].learn(d2(c, pred[k]).sqrt(), s.gate_px);
+                    }
                     tracks[k].push(pts[k].px, !pts[k].predicted);
                 }
             }
@@ -1185,6 +1371,85 @@ mod motion_dump {
                 near.1,
                 near.0
             );
+        }
+    }
+}
+#[cfg(test)]
+mod toe_dump {
+    use super::*;
+    use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
+    use crate::video::render::{RenderSettings, view_at};
+    #[test]
+    #[ignore]
+    fn dump_toe() {
+        let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
+        let rs = RenderSettings {
+            motion_blur: true,
+            noise_sd: 2.0,
+            ..Default::default()
+        };
+        let mut rng = crate::sim::rng::Rng::new(1 ^ 0xF11);
+        let mut img = RgbImage::new(rs.width, rs.height);
+        let mut sc = Default::default();
+        let env = |k: &str, d: usize| {
+            std::env::var(k)
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(d)
+        };
+        let (from, to, li) = (
+            env("DUMP_FROM", 11),
+            env("DUMP_TO", 16),
+            env("DUMP_LANDMARK", 0),
+        );
+        for k in 0..to {
+            let end = 0.7 + (k + 1) as f64 / 50.0;
+            let t = render_exposure(&sw, end, 50.0, &rs, &mut rng, &mut sc, &mut img);
+            if k < from {
+                continue;
+            }
+            let dec = RgbImage::decode_jpeg(&img.encode_jpeg(85).unwrap()).unwrap();
+            let v = view_at(&sw, t, &rs);
+            let lm = Landmark::ALL[li];
+            let toe = v.to_px(sw.pose(t).get(lm), &rs);
+            let t0 = v.to_px(sw.pose(t - 0.01).get(lm), &rs);
+            let t1 = v.to_px(sw.pose(t + 0.01).get(lm), &rs);
+            println!("frame {k} toe {toe:.1?} from {t0:.1?} to {t1:.1?}");
+            for (seed, grow) in [(0.28, 0.27)] {
+                let ts = TrackerSettings {
+                    seed_fraction: seed,
+                    grow_fraction: grow,
+                    ..Default::default()
+                };
+                let d = detect(&dec, &ts);
+                for b in &d.blobs {
+                    if d2(b.centre, toe).sqrt() < 45.0 {
+                        println!(
+                            "  {seed}/{grow}: blob {:.2?} mass {:.1} n {} err {:.2}",
+                            b.centre,
+                            b.mass,
+                            b.pixels.len(),
+                            d2(b.centre, toe).sqrt()
+                        );
+                    }
+                }
+            }
+            let (d, fr) = detect_with_fractions(&dec, &TrackerSettings::default());
+            let fr = fr.unwrap();
+            println!(
+                "  bbox {:?} roi x0 {} y0 {} w {} h {}",
+                d.bbox, fr.x0, fr.y0, fr.w, fr.h
+            );
+            let mut grid = String::new();
+            for dy in -14i32..=14 {
+                for dx in -8i32..=8 {
+                    let (x, y) = ((toe[0] as i32 + dx) as usize, (toe[1] as i32 + dy) as usize);
+                    let (m, su) = fr.at(x, y).unwrap_or((f32::NAN, f32::NAN));
+                    grid.push_str(&format!("{:4.0}/{:<3.0}", 100.0 * m, 100.0 * su));
+                }
+                grid.push('\n');
+            }
+            println!("{grid}");
         }
     }
 }
