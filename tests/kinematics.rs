@@ -254,3 +254,48 @@ fn a_hidden_marker_is_coasted_and_flagged_then_recovered() {
     let flagged = series.flagged();
     assert!(flagged.iter().any(|&(f, l)| f == 16 && l.index() == ki));
 }
+
+/// Figures only (`--ignored`): the marker error on other seeds of t1 (other
+/// kick phases, noise and JPEG realisations).
+#[test]
+#[ignore]
+fn tracking_error_on_other_seeds() {
+    let seeds: Vec<u64> = std::env::var("SEEDS")
+        .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
+        .unwrap_or((2..7).collect());
+    for seed in seeds {
+        let f = film(200, seed);
+        let (mut se, mut worst, mut low, mut n) = (0.0, 0.0f64, 0, 0.0);
+        for (k, fr) in f.tracked.frames.iter().enumerate() {
+            let t = f.t_mid[k];
+            let v = view_at(&f.sw, t, &f.rs);
+            let pose = f.sw.pose(t);
+            for l in MARKED {
+                let p = v.to_px(pose.get(l), &f.rs);
+                let q = fr.points[l.index()];
+                let e2 = (p[0] - q.px[0]).powi(2) + (p[1] - q.px[1]).powi(2);
+                se += e2;
+                n += 1.0;
+                worst = worst.max(e2.sqrt());
+                if q.confidence < LOW_CONFIDENCE {
+                    low += 1;
+                }
+                if std::env::var("TRACK_DEBUG").is_ok() && e2.sqrt() > 2.0 {
+                    println!(
+                        "  frame {k} {l:?} err {:.2} conf {:.2} predicted {} at {:.1?} truth {:.1?}",
+                        e2.sqrt(),
+                        q.confidence,
+                        q.predicted,
+                        q.px,
+                        p
+                    );
+                }
+            }
+        }
+        println!(
+            "seed {seed}: init frame {:?}, RMS {:.3} px, worst {worst:.2} px, low-confidence points {low}",
+            f.tracked.init_frame,
+            (se / n).sqrt()
+        );
+    }
+}

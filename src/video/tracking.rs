@@ -666,7 +666,7 @@ struct Candidate {
 fn candidates(blobs: &[Blob], pred: &[[f64; 2]], expected: f64) -> Vec<Candidate> {
     let reach = (expected / std::f64::consts::PI).sqrt() + 3.0;
     let mut out = Vec::new();
-    for b in blobs {
+    for b in &join_fragments(blobs, expected) {
         if b.mass < 0.35 * expected {
             continue;
         }
@@ -729,6 +729,62 @@ fn candidates(blobs: &[Blob], pred: &[[f64; 2]], expected: f64) -> Vec<Candidate
         }
     }
     out
+}
+
+/// A fast marker's smear peaks near the blob levels, so noise can cut it
+/// in two: light blobs (under 3/4 of a marker) that touch, and together
+/// weigh no more than a marker and a bit, are joined.
+fn join_fragments(blobs: &[Blob], expected: f64) -> Vec<Blob> {
+    let mut out: Vec<Blob> = blobs.to_vec();
+    let light = |b: &Blob| b.mass < 0.75 * expected && b.mass >= 0.1 * expected;
+    let bbox = |b: &Blob| {
+        b.pixels
+            .iter()
+            .fold([u16::MAX, u16::MAX, 0, 0], |r, &(x, y, _)| {
+                [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)]
+            })
+    };
+    loop {
+        let mut join: Option<(usize, usize)> = None;
+        'pairs: for i in 0..out.len() {
+            if !light(&out[i]) {
+                continue;
+            }
+            let bi = bbox(&out[i]);
+            for j in i + 1..out.len() {
+                if !light(&out[j]) || out[i].mass + out[j].mass > 1.35 * expected {
+                    continue;
+                }
+                let bj = bbox(&out[j]);
+                if bi[0] > bj[2] + 3 || bj[0] > bi[2] + 3 || bi[1] > bj[3] + 3 || bj[1] > bi[3] + 3
+                {
+                    continue;
+                }
+                let touch = out[i].pixels.iter().any(|&(x, y, _)| {
+                    out[j]
+                        .pixels
+                        .iter()
+                        .any(|&(u, v, _)| x.abs_diff(u) <= 2 && y.abs_diff(v) <= 2)
+                });
+                if touch {
+                    join = Some((i, j));
+                    break 'pairs;
+                }
+            }
+        }
+        let Some((i, j)) = join else {
+            return out;
+        };
+        let b = out.swap_remove(j);
+        let a = &mut out[i];
+        let m = a.mass + b.mass;
+        a.centre = [
+            (a.centre[0] * a.mass + b.centre[0] * b.mass) / m,
+            (a.centre[1] * a.mass + b.centre[1] * b.mass) / m,
+        ];
+        a.mass = m;
+        a.pixels.extend(b.pixels);
+    }
 }
 
 /// Minimum-cost assignment of rows to distinct columns (`rows ≤ columns`),
@@ -1382,13 +1438,20 @@ mod toe_dump {
     #[test]
     #[ignore]
     fn dump_toe() {
-        let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
+        let env = |k: &str, d: usize| {
+            std::env::var(k)
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(d)
+        };
+        let seed = env("DUMP_SEED", 1) as u64;
+        let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, seed));
         let rs = RenderSettings {
             motion_blur: true,
             noise_sd: 2.0,
             ..Default::default()
         };
-        let mut rng = crate::sim::rng::Rng::new(1 ^ 0xF11);
+        let mut rng = crate::sim::rng::Rng::new(seed ^ 0xF11);
         let mut img = RgbImage::new(rs.width, rs.height);
         let mut sc = Default::default();
         let env = |k: &str, d: usize| {
