@@ -1,8 +1,11 @@
 //! Marker tracking and joint kinematics on the virtual swimmer's t1 preset,
 #![allow(clippy::needless_range_loop, clippy::useless_vec)]
-//! filmed as the synthetic camera does: 640×480, 50 fps, motion blur (3
-//! sub-exposures), sensor noise 2, JPEG 85. Truth is the swimmer's pose at
-//! mid-exposure through the camera's own projection (`view_at`/`to_px`).
+//! filmed as the synthetic camera does: 640×480, 50 fps, motion blur (the
+//! sensor integrating over a 1/50 s exposure), sensor noise 2, JPEG 85.
+//! Truth is the swimmer's pose at mid-exposure through the camera's own
+//! projection (`view_at`/`to_px`): a smear's centroid is the marker's mean
+//! position over the exposure, which differs from that by T²/24 times its
+//! acceleration (≤ 0.3 px for the toe).
 
 use poolside::model::body::BodyModel;
 use poolside::model::kinematics::{JointSeries, LOW_CONFIDENCE};
@@ -52,12 +55,13 @@ fn film(frames: usize, seed: u64) -> Filmed {
     }
 }
 
-/// Acceptance (b). NOT MET YET: the t1 virtual swimmer's markers move up to
-/// ~40 px per frame (toe speed to 15 m/s, hip heave ~1 m peak to peak) and
-/// the 3-sample blur leaves separate ghost copies; the tracker loses the leg
-/// and hip markers. Run with `--ignored` to see the figures.
+/// Acceptance (b): marker RMS ≤ 2 px, joint angles ≤ 2° RMS, kick
+/// frequency within 1 % and St within 3 % of truth. The t1 toe moves up to
+/// 23 px a frame (three marker diameters, so its smear peaks at a third of
+/// the marker's darkness) and the hip cluster's markers, 11 px apart, merge
+/// under blur. The worst single point may be a coasted (flagged) one, hence
+/// its looser bound; at most 1 % of points may be flagged.
 #[test]
-#[ignore]
 fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
     let f = film(200, 1);
     let (sw, rs) = (&f.sw, &f.rs);
@@ -99,6 +103,10 @@ fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
     }
     assert!(total <= 2.0, "RMS {total} px");
     assert!(worst < 6.0, "worst {worst} px");
+    assert!(
+        low as f64 <= 0.01 * n * MARKED.len() as f64,
+        "{low} flagged"
+    );
 
     // Joint angles from the tracked points (raw and 6 Hz), against truth.
     let px = f.tracked.to_point_series(&f.t_mid);
@@ -183,10 +191,10 @@ fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
     assert!(es.abs() < 0.03);
 }
 
-/// NOT MET YET: re-acquisition after the occlusion fails (see the tracker's
-/// open points); run with `--ignored`.
+/// A marker hidden for three frames is coasted on its prediction (kept at
+/// its segment's length from its parent), flagged at zero confidence, and
+/// re-acquired when it reappears.
 #[test]
-#[ignore]
 fn a_hidden_marker_is_coasted_and_flagged_then_recovered() {
     let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 3));
     let rs = RenderSettings::default();
@@ -212,32 +220,6 @@ fn a_hidden_marker_is_coasted_and_flagged_then_recovered() {
     }
     let tr = track(&dets, &ts);
     let ki = poolside::sim::swimmer::Landmark::Knee.index();
-    if std::env::var("TRACK_DEBUG").is_ok() {
-        println!("init {:?}", tr.init_frame);
-        for k in 0..22 {
-            let p = tr.frames[k].points[ki];
-            println!(
-                "  frame {k} knee {:.1?} truth {:.1?} conf {:.2} pred {}",
-                p.px, truth[k], p.confidence, p.predicted
-            );
-            let t = 1.0 + k as f64 / FPS;
-            let v = view_at(&sw, t, &rs);
-            for l in [
-                poolside::sim::swimmer::Landmark::Hip,
-                poolside::sim::swimmer::Landmark::PelvisLower,
-                poolside::sim::swimmer::Landmark::PelvisUpper,
-            ] {
-                let q = tr.frames[k].points[l.index()];
-                println!(
-                    "    {l:?} {:.1?} truth {:.1?} conf {:.2} pred {}",
-                    q.px,
-                    v.to_px(sw.pose(t).get(l), &rs),
-                    q.confidence,
-                    q.predicted
-                );
-            }
-        }
-    }
     for k in 15..18 {
         let p = tr.frames[k].points[ki];
         assert!(p.predicted && p.confidence < LOW_CONFIDENCE);
@@ -255,8 +237,8 @@ fn a_hidden_marker_is_coasted_and_flagged_then_recovered() {
     assert!(flagged.iter().any(|&(f, l)| f == 16 && l.index() == ki));
 }
 
-/// Figures only (`--ignored`): the marker error on other seeds of t1 (other
-/// kick phases, noise and JPEG realisations).
+/// Figures only (`--ignored`; `SEEDS=2,3` to choose): the marker error on
+/// other seeds of t1 (other kick phases, noise and JPEG realisations).
 #[test]
 #[ignore]
 fn tracking_error_on_other_seeds() {

@@ -324,10 +324,8 @@ fn command_line_errors_are_plain_words() {
     assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
 }
 
-/// Needs the blurred tracking of acceptance (b), not met yet (see
-/// tests/kinematics.rs); run with `--ignored`.
+/// A recorded run with the camera's motion blur on, solved from its video.
 #[test]
-#[ignore]
 fn solve_a_recorded_run_with_blur() {
     let d = common::scratch("solve-run");
     let run = common::record(&d.join("2026-12-15_solve"), &["--duration", "6", "--blur"]);

@@ -694,5 +694,19 @@ mod timing {
             ms(te),
             bytes / n
         );
+        let blur = RenderSettings {
+            motion_blur: true,
+            ..s.clone()
+        };
+        let mut scratch = ExposureScratch::default();
+        let t0 = std::time::Instant::now();
+        for k in 0..n {
+            let (a, b) = exposure_window(1.0 + (k + 1) as f64 * 0.02, 0.02, &blur);
+            render_exposure(&sw, a, b, 0.0, &blur, &mut scratch, &mut img);
+        }
+        println!(
+            "{:.2} ms per blurred exposure (1/50 s)",
+            ms(t0.elapsed().as_secs_f64())
+        );
     }
 }

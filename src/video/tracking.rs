@@ -3,11 +3,17 @@
 //! and bounding box from the suit colour; the dark joint markers found by
 //! unmixing each pixel into marker, suit and water colours (so a marker
 //! smeared by motion blur or half over the water still weighs what it
-//! covers), blobs by hysteresis flood fill, sub-pixel centroids; blobs
-//! assigned to landmarks first by body order, then frame to frame by
-//! prediction and optimal assignment, with merged blobs split and lost
-//! markers coasted on their prediction at zero confidence. The elbow carries
-//! no marker: it is placed on the shoulder–wrist line (thesis §4.2).
+//! covers), blobs by hysteresis flood fill with their faint flanks,
+//! sub-pixel centroids. Blobs are assigned to landmarks first by body order
+//! on a still frame, then frame to frame: predictions (constant
+//! acceleration), fragments of a smear joined and merged markers split,
+//! the pelvis triple assigned jointly as a rigid body, the rest by an
+//! optimal assignment whose costs include the rigid links' lengths (read
+//! off the first still frame). A lost marker is coasted on its prediction
+//! at zero confidence, a leg marker kept at its segment's length from its
+//! parent, a pelvis marker placed from the other two; it is re-acquired when
+//! it shows again. The elbow carries no marker: it is placed on the
+//! shoulder–wrist line (thesis §4.2).
 //!
 //! Points come out in pixels (u right, v down, pixel centres at +0.5), with a
 //! confidence per point; [`LOW_CONFIDENCE`](crate::model::kinematics::LOW_CONFIDENCE)
@@ -974,9 +980,8 @@ fn assign_frame(
             row[nc + j] = MISS_COST;
             if let Some(i) = PELVIS.iter().position(|&p| p == j) {
                 // Settled above: its blob at no cost, or a miss.
-                match pelvis[i] {
-                    Some(c) => row[c] = 0.0,
-                    None => {}
+                if let Some(c) = pelvis[i] {
+                    row[c] = 0.0;
                 }
                 return row;
             }
@@ -1281,10 +1286,8 @@ mod tests {
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
     use crate::video::render::{RenderSettings, render, view_at};
 
-    /// NOT MET YET: the hip cluster loses a pelvis marker after the first
-    /// frames (assignment of whole blobs to the nearest prediction).
+    /// Sharp frames: every marker within 0.5 px and confident.
     #[test]
-    #[ignore]
     fn markers_are_found_where_the_truth_says() {
         let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
         let rs = RenderSettings::default();
@@ -1391,7 +1394,8 @@ mod motion_dump {
     use super::*;
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
     use crate::video::render::{RenderSettings, view_at};
-    /// Figures only: image speeds and spacing of the markers on t1.
+    /// Figures only: image speeds and spacing of the markers on t1
+    /// (`cargo test --lib dump_marker_motion -- --ignored --nocapture`).
     #[test]
     #[ignore]
     fn dump_marker_motion() {
@@ -1431,13 +1435,16 @@ mod motion_dump {
     }
 }
 #[cfg(test)]
-mod toe_dump {
+mod fraction_dump {
     use super::*;
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
     use crate::video::render::{RenderSettings, view_at};
+    /// Diagnostic only: blobs and the marker/suit fractions (percent) around
+    /// one landmark of the blurred t1 film (`DUMP_SEED`, `DUMP_FROM`,
+    /// `DUMP_TO`, `DUMP_LANDMARK` as an index into `Landmark::ALL`).
     #[test]
     #[ignore]
-    fn dump_toe() {
+    fn dump_fractions() {
         let env = |k: &str, d: usize| {
             std::env::var(k)
                 .ok()
