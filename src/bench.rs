@@ -446,29 +446,45 @@ pub fn tracking(frames: usize) -> Result<(), String> {
     let tr = track(&dets, &ts);
     let t_asg = a.elapsed().as_secs_f64();
     let n = jpegs.len() as f64;
-    let mut se = 0.0;
-    let mut cnt = 0.0;
+    let mut se = [0.0; 10];
+    let mut low = 0;
     for (f, &t) in tr.frames.iter().zip(&t_mid) {
         let v = view_at(&sw, t, &rs);
         let pose = sw.pose(t);
         for l in MARKED {
             let p = v.to_px(pose.get(l), &rs);
-            let q = f.points[l.index()].px;
-            se += (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
-            cnt += 1.0;
+            let q = f.points[l.index()];
+            se[l.index()] += (p[0] - q.px[0]).powi(2) + (p[1] - q.px[1]).powi(2);
+            if q.confidence < crate::model::kinematics::LOW_CONFIDENCE {
+                low += 1;
+            }
         }
     }
     let mut sorted = t_det.clone();
     sorted.sort_by(f64::total_cmp);
+    let q = |p: f64| sorted[((sorted.len() - 1) as f64 * p).round() as usize] * 1e3;
+    let mean_det = t_det.iter().sum::<f64>() / n * 1e3;
     println!(
-        "tracking {}x{} (blur 3, noise 2, JPEG 85), {} frames: detect median {:.2} ms/frame, assignment {:.3} ms/frame, JPEG decode {:.2} ms/frame; RMS error {:.3} px",
+        "tracking {}x{} (t1, blur over a 1/{fps:.0} s exposure, noise 2, JPEG 85), {} frames",
         rs.width,
         rs.height,
-        jpegs.len(),
-        sorted[sorted.len() / 2] * 1e3,
-        t_asg / n * 1e3,
-        t_dec / n * 1e3,
-        (se / cnt).sqrt()
+        jpegs.len()
     );
+    println!(
+        "  detection per frame: median {:.2} ms, p95 {:.2} ms, max {:.2} ms; assignment {:.3} ms/frame; detection + assignment {:.2} ms/frame (mean); JPEG decode {:.2} ms/frame",
+        q(0.5),
+        q(0.95),
+        q(1.0),
+        t_asg / n * 1e3,
+        mean_det + t_asg / n * 1e3,
+        t_dec / n * 1e3
+    );
+    println!(
+        "  RMS error {:.3} px over all markers; low-confidence points {low}",
+        (se.iter().sum::<f64>() / (n * MARKED.len() as f64)).sqrt()
+    );
+    for l in MARKED {
+        println!("    {:<13} {:.3} px", l.name(), (se[l.index()] / n).sqrt());
+    }
     Ok(())
 }
