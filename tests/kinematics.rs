@@ -1,8 +1,11 @@
 //! Marker tracking and joint kinematics on the virtual swimmer's t1 preset,
 #![allow(clippy::needless_range_loop, clippy::useless_vec)]
-//! filmed as the synthetic camera does: 640×480, 50 fps, motion blur (3
-//! sub-exposures), sensor noise 2, JPEG 85. Truth is the swimmer's pose at
-//! mid-exposure through the camera's own projection (`view_at`/`to_px`).
+//! filmed as the synthetic camera does: 640×480, 50 fps, motion blur (the
+//! sensor integrating over a 1/50 s exposure), sensor noise 2, JPEG 85.
+//! Truth is the swimmer's pose at mid-exposure through the camera's own
+//! projection (`view_at`/`to_px`): a smear's centroid is the marker's mean
+//! position over the exposure, which differs from that by T²/24 times its
+//! acceleration (≤ 0.3 px for the toe).
 
 use poolside::model::body::BodyModel;
 use poolside::model::kinematics::{JointSeries, LOW_CONFIDENCE};
@@ -26,22 +29,22 @@ struct Filmed {
 fn film(frames: usize, seed: u64) -> Filmed {
     let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, seed));
     let rs = RenderSettings {
-        blur_samples: 3,
+        motion_blur: true,
         noise_sd: 2.0,
         ..Default::default()
     };
     let mut rng = Rng::new(seed ^ 0xF11);
-    let (mut img, mut scratch) = (RgbImage::new(rs.width, rs.height), Vec::new());
+    let (mut img, mut scratch) = (RgbImage::new(rs.width, rs.height), Default::default());
     let ts = TrackerSettings::default();
     let mut dets = Vec::new();
     let mut t_mid = Vec::new();
     for k in 0..frames {
         let end = T0 + (k + 1) as f64 / FPS;
-        render_exposure(&sw, end, FPS, &rs, &mut rng, &mut scratch, &mut img);
+        let mid = render_exposure(&sw, end, FPS, &rs, &mut rng, &mut scratch, &mut img);
         let jpeg = img.encode_jpeg(85).unwrap();
         let decoded = RgbImage::decode_jpeg(&jpeg).unwrap();
         dets.push(detect(&decoded, &ts));
-        t_mid.push(end - 0.5 / FPS);
+        t_mid.push(mid);
     }
     let tracked = track(&dets, &ts);
     Filmed {
@@ -52,12 +55,13 @@ fn film(frames: usize, seed: u64) -> Filmed {
     }
 }
 
-/// Acceptance (b). NOT MET YET: the t1 virtual swimmer's markers move up to
-/// ~40 px per frame (toe speed to 15 m/s, hip heave ~1 m peak to peak) and
-/// the 3-sample blur leaves separate ghost copies; the tracker loses the leg
-/// and hip markers. Run with `--ignored` to see the figures.
+/// Acceptance (b): marker RMS ≤ 2 px, joint angles ≤ 2° RMS, kick
+/// frequency within 1 % and St within 3 % of truth. The t1 toe moves up to
+/// 23 px a frame (three marker diameters, so its smear peaks at a third of
+/// the marker's darkness) and the hip cluster's markers, 11 px apart, merge
+/// under blur. The worst single point may be a coasted (flagged) one, hence
+/// its looser bound; at most 1 % of points may be flagged.
 #[test]
-#[ignore]
 fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
     let f = film(200, 1);
     let (sw, rs) = (&f.sw, &f.rs);
@@ -78,6 +82,17 @@ fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
             if q.confidence < LOW_CONFIDENCE {
                 low += 1;
             }
+            if std::env::var("TRACK_DEBUG").is_ok()
+                && (e2.sqrt() > 2.0 || q.confidence < LOW_CONFIDENCE)
+            {
+                println!(
+                    "  frame {k} {:?} err {:.2} conf {:.2} predicted {}",
+                    l,
+                    e2.sqrt(),
+                    q.confidence,
+                    q.predicted
+                );
+            }
         }
     }
     let n = f.tracked.frames.len() as f64;
@@ -88,6 +103,10 @@ fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
     }
     assert!(total <= 2.0, "RMS {total} px");
     assert!(worst < 6.0, "worst {worst} px");
+    assert!(
+        low as f64 <= 0.01 * n * MARKED.len() as f64,
+        "{low} flagged"
+    );
 
     // Joint angles from the tracked points (raw and 6 Hz), against truth.
     let px = f.tracked.to_point_series(&f.t_mid);
@@ -172,10 +191,10 @@ fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
     assert!(es.abs() < 0.03);
 }
 
-/// NOT MET YET: re-acquisition after the occlusion fails (see the tracker's
-/// open points); run with `--ignored`.
+/// A marker hidden for three frames is coasted on its prediction (kept at
+/// its segment's length from its parent), flagged at zero confidence, and
+/// re-acquired when it reappears.
 #[test]
-#[ignore]
 fn a_hidden_marker_is_coasted_and_flagged_then_recovered() {
     let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 3));
     let rs = RenderSettings::default();
@@ -216,4 +235,49 @@ fn a_hidden_marker_is_coasted_and_flagged_then_recovered() {
     let series = tr.to_point_series(&(0..40).map(|k| k as f64 / FPS).collect::<Vec<_>>());
     let flagged = series.flagged();
     assert!(flagged.iter().any(|&(f, l)| f == 16 && l.index() == ki));
+}
+
+/// Figures only (`--ignored`; `SEEDS=2,3` to choose): the marker error on
+/// other seeds of t1 (other kick phases, noise and JPEG realisations).
+#[test]
+#[ignore]
+fn tracking_error_on_other_seeds() {
+    let seeds: Vec<u64> = std::env::var("SEEDS")
+        .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
+        .unwrap_or((2..7).collect());
+    for seed in seeds {
+        let f = film(200, seed);
+        let (mut se, mut worst, mut low, mut n) = (0.0, 0.0f64, 0, 0.0);
+        for (k, fr) in f.tracked.frames.iter().enumerate() {
+            let t = f.t_mid[k];
+            let v = view_at(&f.sw, t, &f.rs);
+            let pose = f.sw.pose(t);
+            for l in MARKED {
+                let p = v.to_px(pose.get(l), &f.rs);
+                let q = fr.points[l.index()];
+                let e2 = (p[0] - q.px[0]).powi(2) + (p[1] - q.px[1]).powi(2);
+                se += e2;
+                n += 1.0;
+                worst = worst.max(e2.sqrt());
+                if q.confidence < LOW_CONFIDENCE {
+                    low += 1;
+                }
+                if std::env::var("TRACK_DEBUG").is_ok() && e2.sqrt() > 2.0 {
+                    println!(
+                        "  frame {k} {l:?} err {:.2} conf {:.2} predicted {} at {:.1?} truth {:.1?}",
+                        e2.sqrt(),
+                        q.confidence,
+                        q.predicted,
+                        q.px,
+                        p
+                    );
+                }
+            }
+        }
+        println!(
+            "seed {seed}: init frame {:?}, RMS {:.3} px, worst {worst:.2} px, low-confidence points {low}",
+            f.tracked.init_frame,
+            (se / n).sqrt()
+        );
+    }
 }

@@ -3,11 +3,17 @@
 //! and bounding box from the suit colour; the dark joint markers found by
 //! unmixing each pixel into marker, suit and water colours (so a marker
 //! smeared by motion blur or half over the water still weighs what it
-//! covers), blobs by hysteresis flood fill, sub-pixel centroids; blobs
-//! assigned to landmarks first by body order, then frame to frame by
-//! prediction and optimal assignment, with merged blobs split and lost
-//! markers coasted on their prediction at zero confidence. The elbow carries
-//! no marker: it is placed on the shoulder–wrist line (thesis §4.2).
+//! covers), blobs by hysteresis flood fill with their faint flanks,
+//! sub-pixel centroids. Blobs are assigned to landmarks first by body order
+//! on a still frame, then frame to frame: predictions (constant
+//! acceleration), fragments of a smear joined and merged markers split,
+//! the pelvis triple assigned jointly as a rigid body, the rest by an
+//! optimal assignment whose costs include the rigid links' lengths (read
+//! off the first still frame). A lost marker is coasted on its prediction
+//! at zero confidence, a leg marker kept at its segment's length from its
+//! parent, a pelvis marker placed from the other two; it is re-acquired when
+//! it shows again. The elbow carries no marker: it is placed on the
+//! shoulder–wrist line (thesis §4.2).
 //!
 //! Points come out in pixels (u right, v down, pixel centres at +0.5), with a
 //! confidence per point; [`LOW_CONFIDENCE`](crate::model::kinematics::LOW_CONFIDENCE)
@@ -40,7 +46,14 @@ pub struct TrackerSettings {
     pub seed_fraction: f32,
     /// Marker fraction a blob grows into.
     pub grow_fraction: f32,
-    /// Search margin around the silhouette's box, pixels.
+    /// Fainter pixels a blob takes at its edge (above the noise), and how
+    /// many steps out.
+    pub flank_fraction: f32,
+    pub flank_px: usize,
+    /// Search margin around the silhouette's box, pixels: the box comes
+    /// from solid suit colour, which a fast foot smears below, so the margin
+    /// must reach past the ankle to the toe tip (foot length plus a frame's
+    /// motion: about 40 px at 640×480 for t1).
     pub roi_margin_px: usize,
     /// Largest distance from the prediction to accept a blob, pixels.
     pub gate_px: f64,
@@ -61,7 +74,9 @@ impl Default for TrackerSettings {
             suit_rgb: [245.0, 120.0, 20.0],
             seed_fraction: 0.28,
             grow_fraction: 0.27,
-            roi_margin_px: 14,
+            flank_fraction: 0.06,
+            flank_px: 3,
+            roi_margin_px: 48,
             gate_px: 45.0,
             elbow_ratio: 0.5115,
             head_right: None,
@@ -101,10 +116,37 @@ fn is_suit(p: &[u8], suit: [f32; 3]) -> bool {
 
 /// Finds the silhouette and the dark blobs of one frame.
 pub fn detect(img: &RgbImage, s: &TrackerSettings) -> Detection {
+    detect_with_fractions(img, s).0
+}
+
+/// Marker and suit fractions of the pixels in the search region (row-major,
+/// `w × h` from `(x0, y0)`), for inspection.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Fractions {
+    pub x0: usize,
+    pub y0: usize,
+    pub w: usize,
+    pub h: usize,
+    pub marker: Vec<f32>,
+    pub suit: Vec<f32>,
+}
+
+impl Fractions {
+    pub fn at(&self, x: usize, y: usize) -> Option<(f32, f32)> {
+        let (i, j) = (x.checked_sub(self.x0)?, y.checked_sub(self.y0)?);
+        (i < self.w && j < self.h).then(|| (self.marker[j * self.w + i], self.suit[j * self.w + i]))
+    }
+}
+
+/// [`detect`], also returning the fractions it read the blobs from.
+pub fn detect_with_fractions(
+    img: &RgbImage,
+    s: &TrackerSettings,
+) -> (Detection, Option<Fractions>) {
     let (w, h) = (img.width, img.height);
     let mut det = Detection::default();
     if w < 8 || h < 8 || img.data.len() != w * h * 3 {
-        return det;
+        return (det, None);
     }
     // 1. Silhouette: suit-coloured pixels.
     let (mut u0, mut v0, mut u1, mut v1) = (usize::MAX, usize::MAX, 0, 0);
@@ -128,7 +170,7 @@ pub fn detect(img: &RgbImage, s: &TrackerSettings) -> Detection {
         }
     }
     if n < 20 {
-        return det;
+        return (det, None);
     }
     det.bbox = Some([u0, v0, u1, v1]);
     det.silhouette_px = n;
@@ -292,7 +334,9 @@ pub fn detect(img: &RgbImage, s: &TrackerSettings) -> Detection {
                     if frac[i] >= s.grow_fraction {
                         continue;
                     }
-                    if suit[i] > 0.5 {
+                    // Any real share of suit: a fast foot's suit smears
+                    // thin around its marker, water holds none.
+                    if suit[i] > 0.2 {
                         on += 1;
                     } else {
                         off += 1;
@@ -306,7 +350,67 @@ pub fn detect(img: &RgbImage, s: &TrackerSettings) -> Detection {
             det.blobs.push(blob);
         }
     }
-    det
+
+    // 5. Flanks: a smeared marker's edges fall below the grow level (a
+    // marker moving three diameters in the exposure peaks at a third), and
+    // cutting them off biases the centroid towards where the smear is
+    // widest. Each blob takes the faint pixels within `flank_px` steps of
+    // it, nearest blob first; so few steps that a grout line, as dark as a
+    // faint smear, adds only a stub.
+    let mut owner = vec![u32::MAX; rw * rh];
+    let mut front: Vec<(usize, u32)> = Vec::new();
+    for (b, blob) in det.blobs.iter().enumerate() {
+        for &(x, y, _) in &blob.pixels {
+            let i = (y as usize - ry0) * rw + (x as usize - rx0);
+            owner[i] = b as u32;
+            front.push((i, b as u32));
+        }
+    }
+    for _ in 0..s.flank_px {
+        let mut next = Vec::new();
+        for &(i, b) in &front {
+            let (x, y) = (i % rw, i / rw);
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    if nx < 0 || ny < 0 || nx >= rw as i64 || ny >= rh as i64 {
+                        continue;
+                    }
+                    let j = ny as usize * rw + nx as usize;
+                    if owner[j] == u32::MAX && !seen[j] && frac[j] >= s.flank_fraction {
+                        owner[j] = b;
+                        next.push((j, b));
+                    }
+                }
+            }
+        }
+        for &(j, b) in &next {
+            let blob = &mut det.blobs[b as usize];
+            let w = frac[j].min(1.0);
+            blob.pixels
+                .push(((rx0 + j % rw) as u16, (ry0 + j / rw) as u16, w));
+        }
+        front = next;
+    }
+    for blob in &mut det.blobs {
+        let (mut m, mut mu, mut mv) = (0.0f64, 0.0f64, 0.0f64);
+        for &(x, y, w) in &blob.pixels {
+            m += w as f64;
+            mu += w as f64 * (x as f64 + 0.5);
+            mv += w as f64 * (y as f64 + 0.5);
+        }
+        blob.mass = m;
+        blob.centre = [mu / m, mv / m];
+    }
+    let f = Fractions {
+        x0: rx0,
+        y0: ry0,
+        w: rw,
+        h: rh,
+        marker: frac,
+        suit,
+    };
+    (det, Some(f))
 }
 
 /// One tracked point.
@@ -500,17 +604,25 @@ struct Track {
     /// Recent positions (newest last), measured or coasted.
     hist: Vec<[f64; 2]>,
     misses: usize,
+    /// Running mean square of the prediction's error, px².
+    innov2: Option<f64>,
 }
 
 impl Track {
+    /// Constant acceleration from three measured positions (a marker on a
+    /// kicking leg curves: about 2 px of error a frame for the t1 toe, where
+    /// constant velocity would be off by 7); a slowing velocity while
+    /// coasting, since an acceleration taken from predictions compounds.
     fn predict(&self) -> Option<[f64; 2]> {
         let h = &self.hist;
         let n = h.len();
         match n {
             0 => None,
             1 => Some(h[0]),
-            _ if self.misses > 1 => Some(h[n - 1]),
-            2 => Some([2.0 * h[1][0] - h[0][0], 2.0 * h[1][1] - h[0][1]]),
+            _ if n == 2 || self.misses > 0 => Some([
+                2.0 * h[n - 1][0] - h[n - 2][0],
+                2.0 * h[n - 1][1] - h[n - 2][1],
+            ]),
             _ => {
                 let (a, b, c) = (h[n - 1], h[n - 2], h[n - 3]);
                 Some([
@@ -519,6 +631,21 @@ impl Track {
                 ])
             }
         }
+    }
+    /// How far off the prediction may be (px): twice its recent RMS error,
+    /// from the gate's 0.4 before there is a history, widening while coasting.
+    fn sigma(&self, gate_px: f64) -> f64 {
+        let rms = self.innov2.map_or(0.4 * gate_px, f64::sqrt);
+        let early = match self.hist.len() {
+            0 | 1 => 3.0,
+            2 => 1.5,
+            _ => 1.0,
+        };
+        (2.0 * rms).clamp(3.0, 0.4 * gate_px) * early * (1.0 + self.misses as f64)
+    }
+    fn learn(&mut self, err_px: f64, gate_px: f64) {
+        let prev = self.innov2.unwrap_or((0.4 * gate_px).powi(2));
+        self.innov2 = Some(0.8 * prev + 0.2 * err_px * err_px);
     }
     fn push(&mut self, p: [f64; 2], measured: bool) {
         self.hist.push(p);
@@ -529,65 +656,412 @@ impl Track {
     }
 }
 
-/// One frame's assignment: k-means on marker mass around the predictions.
-/// A blob near one centre only goes to it whole (so the ghost copies of a
-/// marker that motion blur leaves stay together); a blob within reach of
-/// two centres, or heavy enough for two markers, is split pixel by pixel.
-/// Returns per landmark (centre, mass, shared).
-fn assign(
-    blobs: &[Blob],
-    pred: &[[f64; 2]],
-    gate: &[f64],
-    expected: f64,
-) -> Vec<Option<([f64; 2], f64, bool)>> {
-    let k = pred.len();
-    let mut centres: Vec<[f64; 2]> = pred.to_vec();
-    let mut out: Vec<Option<([f64; 2], f64, bool)>> = vec![None; k];
-    for _ in 0..4 {
-        let mut acc = vec![[0.0f64; 3]; k];
-        let mut shared = vec![false; k];
-        for b in blobs {
-            let mut near: Vec<(usize, f64)> = (0..k)
-                .filter(|&j| centres[j][0].is_finite())
-                .map(|j| (j, d2(b.centre, centres[j]).sqrt()))
-                .filter(|&(j, d)| d <= gate[j])
-                .collect();
-            if near.is_empty() {
-                continue;
+/// A blob, or one marker's share of a blob that holds several.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    centre: [f64; 2],
+    mass: f64,
+    shared: bool,
+}
+
+/// Candidates for one frame: blobs heavy enough to be a marker (specks of
+/// noise and compression are not); a blob heavy enough for several markers
+/// whose predictions lie on it is split between them pixel by pixel
+/// (k-means seeded at the predictions), which is how the hip cluster's
+/// markers come apart when motion blur merges them.
+fn candidates(blobs: &[Blob], pred: &[[f64; 2]], expected: f64) -> Vec<Candidate> {
+    let reach = (expected / std::f64::consts::PI).sqrt() + 3.0;
+    let mut out = Vec::new();
+    for b in &join_fragments(blobs, expected) {
+        if b.mass < 0.35 * expected {
+            continue;
+        }
+        let k = (b.mass / expected).round() as usize;
+        let mut near: Vec<(usize, f64)> = Vec::new();
+        if k >= 2 {
+            for (j, p) in pred.iter().enumerate() {
+                if !p[0].is_finite() {
+                    continue;
+                }
+                let d = b
+                    .pixels
+                    .iter()
+                    .map(|&(x, y, _)| d2(*p, [x as f64 + 0.5, y as f64 + 0.5]))
+                    .fold(f64::INFINITY, f64::min)
+                    .sqrt();
+                if d <= reach {
+                    near.push((j, d));
+                }
             }
             near.sort_by(|a, b| a.1.total_cmp(&b.1));
-            if b.mass < 1.5 * expected {
-                let j = near[0].0;
-                acc[j][0] += b.mass * b.centre[0];
-                acc[j][1] += b.mass * b.centre[1];
-                acc[j][2] += b.mass;
-                continue;
-            }
+            near.truncate(k);
+        }
+        if near.len() < 2 {
+            out.push(Candidate {
+                centre: b.centre,
+                mass: b.mass,
+                shared: false,
+            });
+            continue;
+        }
+        let mut centres: Vec<[f64; 2]> = near.iter().map(|&(j, _)| pred[j]).collect();
+        let mut acc = vec![[0.0f64; 3]; centres.len()];
+        for _ in 0..6 {
+            acc.iter_mut().for_each(|a| *a = [0.0; 3]);
             for &(x, y, w) in &b.pixels {
                 let p = [x as f64 + 0.5, y as f64 + 0.5];
-                let j = near
-                    .iter()
-                    .min_by(|a, c| d2(p, centres[a.0]).total_cmp(&d2(p, centres[c.0])))
-                    .map(|a| a.0)
-                    .unwrap_or(near[0].0);
+                let j = (0..centres.len())
+                    .min_by(|&i, &k| d2(p, centres[i]).total_cmp(&d2(p, centres[k])))
+                    .unwrap_or(0);
                 let w = w as f64;
                 acc[j][0] += w * p[0];
                 acc[j][1] += w * p[1];
                 acc[j][2] += w;
-                shared[j] = true;
+            }
+            for (c, a) in centres.iter_mut().zip(&acc) {
+                if a[2] > 0.0 {
+                    *c = [a[0] / a[2], a[1] / a[2]];
+                }
             }
         }
-        for j in 0..k {
-            out[j] = (acc[j][2] > 0.3 * expected).then(|| {
-                let c = [acc[j][0] / acc[j][2], acc[j][1] / acc[j][2]];
-                (c, acc[j][2], shared[j])
-            });
-            if let Some((c, _, _)) = out[j] {
-                centres[j] = c;
+        for (c, a) in centres.iter().zip(&acc) {
+            if a[2] >= 0.35 * expected {
+                out.push(Candidate {
+                    centre: *c,
+                    mass: a[2],
+                    shared: true,
+                });
             }
         }
     }
     out
+}
+
+/// A fast marker's smear peaks near the blob levels, so noise can cut it
+/// in two: light blobs (under 3/4 of a marker) that touch, and together
+/// weigh no more than a marker and a bit, are joined.
+fn join_fragments(blobs: &[Blob], expected: f64) -> Vec<Blob> {
+    let mut out: Vec<Blob> = blobs.to_vec();
+    let light = |b: &Blob| b.mass < 0.75 * expected && b.mass >= 0.1 * expected;
+    let bbox = |b: &Blob| {
+        b.pixels
+            .iter()
+            .fold([u16::MAX, u16::MAX, 0, 0], |r, &(x, y, _)| {
+                [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)]
+            })
+    };
+    loop {
+        let mut join: Option<(usize, usize)> = None;
+        'pairs: for i in 0..out.len() {
+            if !light(&out[i]) {
+                continue;
+            }
+            let bi = bbox(&out[i]);
+            for j in i + 1..out.len() {
+                if !light(&out[j]) || out[i].mass + out[j].mass > 1.35 * expected {
+                    continue;
+                }
+                let bj = bbox(&out[j]);
+                if bi[0] > bj[2] + 3 || bj[0] > bi[2] + 3 || bi[1] > bj[3] + 3 || bj[1] > bi[3] + 3
+                {
+                    continue;
+                }
+                let touch = out[i].pixels.iter().any(|&(x, y, _)| {
+                    out[j]
+                        .pixels
+                        .iter()
+                        .any(|&(u, v, _)| x.abs_diff(u) <= 2 && y.abs_diff(v) <= 2)
+                });
+                if touch {
+                    join = Some((i, j));
+                    break 'pairs;
+                }
+            }
+        }
+        let Some((i, j)) = join else {
+            return out;
+        };
+        let b = out.swap_remove(j);
+        let a = &mut out[i];
+        let m = a.mass + b.mass;
+        a.centre = [
+            (a.centre[0] * a.mass + b.centre[0] * b.mass) / m,
+            (a.centre[1] * a.mass + b.centre[1] * b.mass) / m,
+        ];
+        a.mass = m;
+        a.pixels.extend(b.pixels);
+    }
+}
+
+/// Minimum-cost assignment of rows to distinct columns (`rows ≤ columns`),
+/// the Hungarian method; returns each row's column.
+fn hungarian(cost: &[Vec<f64>]) -> Vec<usize> {
+    let n = cost.len();
+    let m = cost.first().map_or(0, |r| r.len());
+    let (mut u, mut v) = (vec![0.0; n + 1], vec![0.0; m + 1]);
+    let (mut p, mut way) = (vec![0usize; m + 1], vec![0usize; m + 1]);
+    for i in 1..=n {
+        p[0] = i;
+        let mut j0 = 0;
+        let mut minv = vec![f64::INFINITY; m + 1];
+        let mut used = vec![false; m + 1];
+        loop {
+            used[j0] = true;
+            let i0 = p[j0];
+            let (mut delta, mut j1) = (f64::INFINITY, 0);
+            for j in 1..=m {
+                if !used[j] {
+                    let cur = cost[i0 - 1][j - 1] - u[i0] - v[j];
+                    if cur < minv[j] {
+                        minv[j] = cur;
+                        way[j] = j0;
+                    }
+                    if minv[j] < delta {
+                        delta = minv[j];
+                        j1 = j;
+                    }
+                }
+            }
+            for j in 0..=m {
+                if used[j] {
+                    u[p[j]] += delta;
+                    v[j] -= delta;
+                } else {
+                    minv[j] -= delta;
+                }
+            }
+            j0 = j1;
+            if p[j0] == 0 {
+                break;
+            }
+        }
+        loop {
+            let j1 = way[j0];
+            p[j0] = p[j1];
+            j0 = j1;
+            if j0 == 0 {
+                break;
+            }
+        }
+    }
+    let mut out = vec![usize::MAX; n];
+    for j in 1..=m {
+        if p[j] != 0 {
+            out[p[j] - 1] = j - 1;
+        }
+    }
+    out
+}
+
+/// Marker pairs whose image distance a rigid body keeps (indices into
+/// [`MARKED`]): the leg segments, the three pelvis markers, trunk and arm.
+/// Their lengths are read off the first still frame, not assumed.
+const LINKS: [(usize, usize); 9] = [
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (4, 3),
+    (5, 3),
+    (4, 5),
+    (6, 3),
+    (7, 6),
+    (8, 7),
+];
+/// The leg chain outward from the hip: a coasted leg marker keeps its
+/// segment length from its (already placed) parent.
+const LEG: [(usize, usize); 3] = [(2, 3), (1, 2), (0, 1)];
+/// The pelvis cluster, rigid: hip, pelvis lower, pelvis upper.
+const PELVIS: [usize; 3] = [3, 4, 5];
+
+/// A link is broken when its length is off by more than this: a wrong
+/// assignment moves a marker by a marker spacing or more, while blur
+/// shortens a rotating segment's mean length by well under 1 %.
+fn link_tolerance(len: f64) -> f64 {
+    (0.1 * len).max(4.0)
+}
+
+/// The cost of leaving a marker unassigned: a candidate is taken only
+/// within four of its prediction's sigmas (less the link errors).
+const MISS_COST: f64 = 16.0;
+
+/// Per marker in one frame: centre, mass, shared.
+type Measurement = Option<([f64; 2], f64, bool)>;
+
+/// One frame's assignment: candidates to markers by minimum total cost,
+/// the normalised distance from the prediction plus the rigid links'
+/// length errors against the partners' predictions (a marker may stay
+/// unassigned at [`MISS_COST`]); then the links checked
+/// between the assigned: of a broken link's two ends the one further from
+/// its prediction is dropped.
+fn assign_frame(
+    cands: &[Candidate],
+    pred: &[[f64; 2]],
+    gate: &[f64],
+    sigma: &[f64],
+    misses: &[usize],
+    links: &[f64],
+) -> Vec<Measurement> {
+    let k = pred.len();
+    let nc = cands.len();
+    const BIG: f64 = 1e12;
+    let near = |j: usize| -> Vec<usize> {
+        if !pred[j][0].is_finite() {
+            return Vec::new();
+        }
+        (0..nc)
+            .filter(|&c| d2(pred[j], cands[c].centre).sqrt() <= gate[j])
+            .collect()
+    };
+    let dist_cost = |j: usize, c: usize| (d2(pred[j], cands[c].centre).sqrt() / sigma[j]).powi(2);
+    let link_cost = |li: usize, p: [f64; 2], q: [f64; 2], slack: usize| {
+        let e = d2(p, q).sqrt() - links[li];
+        (e / (link_tolerance(links[li]) * (1.0 + slack as f64))).powi(2)
+    };
+
+    // The pelvis markers first, jointly: they are closer together than a
+    // frame's motion can be, so one by one the nearest blob is often a
+    // neighbour's; as a rigid triple they are unambiguous.
+    let mut pelvis: [Option<usize>; 3] = [None; 3];
+    {
+        let opts: Vec<Vec<Option<usize>>> = PELVIS
+            .iter()
+            .map(|&j| {
+                let mut v: Vec<Option<usize>> = near(j).into_iter().map(Some).collect();
+                v.push(None);
+                v
+            })
+            .collect();
+        let mut best = f64::INFINITY;
+        for &a in &opts[0] {
+            for &b in &opts[1] {
+                for &c in &opts[2] {
+                    let pick = [a, b, c];
+                    let used: Vec<usize> = pick.iter().flatten().copied().collect();
+                    if (1..used.len()).any(|i| used[..i].contains(&used[i])) {
+                        continue;
+                    }
+                    let mut cost = 0.0;
+                    for (i, &j) in PELVIS.iter().enumerate() {
+                        cost += pick[i].map_or(MISS_COST, |c| dist_cost(j, c));
+                    }
+                    for (li, &(x, y)) in LINKS.iter().enumerate() {
+                        let (Some(ix), Some(iy)) = (
+                            PELVIS.iter().position(|&j| j == x),
+                            PELVIS.iter().position(|&j| j == y),
+                        ) else {
+                            continue;
+                        };
+                        if let (Some(cx), Some(cy)) = (pick[ix], pick[iy]) {
+                            cost += link_cost(li, cands[cx].centre, cands[cy].centre, 0);
+                        }
+                    }
+                    if cost < best {
+                        best = cost;
+                        pelvis = pick;
+                    }
+                }
+            }
+        }
+    }
+    let taken: Vec<usize> = pelvis.iter().flatten().copied().collect();
+    // Where a partner is: its blob if the pelvis step took one, else its
+    // prediction (with the slack its coasting earns).
+    let partner = |o: usize| -> Option<([f64; 2], usize)> {
+        if let Some(i) = PELVIS.iter().position(|&j| j == o)
+            && let Some(c) = pelvis[i]
+        {
+            return Some((cands[c].centre, 0));
+        }
+        pred[o][0].is_finite().then_some((pred[o], misses[o]))
+    };
+    let cost: Vec<Vec<f64>> = (0..k)
+        .map(|j| {
+            let mut row = vec![BIG; nc + k];
+            row[nc + j] = MISS_COST;
+            if let Some(i) = PELVIS.iter().position(|&p| p == j) {
+                // Settled above: its blob at no cost, or a miss.
+                if let Some(c) = pelvis[i] {
+                    row[c] = 0.0;
+                }
+                return row;
+            }
+            for c in near(j) {
+                if taken.contains(&c) {
+                    continue;
+                }
+                // Distances to the link partners should be their lengths:
+                // this keeps a marker off its neighbour's blob when its own
+                // is faint or hidden.
+                let mut lc = 0.0;
+                for (li, &(a, b)) in LINKS.iter().enumerate() {
+                    let other = if a == j {
+                        b
+                    } else if b == j {
+                        a
+                    } else {
+                        continue;
+                    };
+                    if let Some((q, slack)) = partner(other) {
+                        lc += link_cost(li, cands[c].centre, q, slack);
+                    }
+                }
+                row[c] = dist_cost(j, c) + lc;
+            }
+            row
+        })
+        .collect();
+    let cols = hungarian(&cost);
+    let mut out: Vec<Measurement> = (0..k)
+        .map(|j| {
+            let c = cols[j];
+            (c < nc && cost[j][c] < BIG).then(|| (cands[c].centre, cands[c].mass, cands[c].shared))
+        })
+        .collect();
+    loop {
+        let mut worst: Option<(usize, f64)> = None;
+        for (li, &(a, b)) in LINKS.iter().enumerate() {
+            let (Some(pa), Some(pb)) = (out[a], out[b]) else {
+                continue;
+            };
+            let err = (d2(pa.0, pb.0).sqrt() - links[li]).abs();
+            if err > link_tolerance(links[li]) {
+                let off = |j: usize, p: [f64; 2]| d2(p, pred[j]).sqrt() / sigma[j];
+                let drop = if off(a, pa.0) >= off(b, pb.0) { a } else { b };
+                let score = err / link_tolerance(links[li]);
+                if worst.is_none_or(|w| score > w.1) {
+                    worst = Some((drop, score));
+                }
+            }
+        }
+        match worst {
+            Some((j, _)) => out[j] = None,
+            None => break,
+        }
+    }
+    out
+}
+
+/// Rotation and translation taking template points `q` onto `p` (two or
+/// more pairs, least squares).
+fn rigid_fit(q: &[[f64; 2]], p: &[[f64; 2]]) -> ([f64; 2], [f64; 2], [f64; 2]) {
+    let n = q.len() as f64;
+    let cq = [
+        q.iter().map(|v| v[0]).sum::<f64>() / n,
+        q.iter().map(|v| v[1]).sum::<f64>() / n,
+    ];
+    let cp = [
+        p.iter().map(|v| v[0]).sum::<f64>() / n,
+        p.iter().map(|v| v[1]).sum::<f64>() / n,
+    ];
+    let (mut sc, mut ss) = (0.0, 0.0);
+    for (a, b) in q.iter().zip(p) {
+        let (x, y) = (a[0] - cq[0], a[1] - cq[1]);
+        let (u, v) = (b[0] - cp[0], b[1] - cp[1]);
+        sc += x * u + y * v;
+        ss += x * v - y * u;
+    }
+    let th = ss.atan2(sc);
+    (cq, cp, [th.cos(), th.sin()])
 }
 
 /// Tracks a sequence of detections.
@@ -638,6 +1112,12 @@ pub fn track(detections: &[Detection], s: &TrackerSettings) -> TrackResult {
     masses.sort_by(f64::total_cmp);
     let expected = masses[masses.len() / 2].max(3.0);
 
+    let links: Vec<f64> = LINKS
+        .iter()
+        .map(|&(a, b)| d2(start[a].centre, start[b].centre).sqrt())
+        .collect();
+    let pelvis_template: Vec<[f64; 2]> = PELVIS.iter().map(|&j| start[j].centre).collect();
+
     let run = |range: Box<dyn Iterator<Item = usize>>, frames: &mut Vec<FrameTrack>| {
         let mut tracks: Vec<Track> = vec![Track::default(); MARKED.len()];
         for (k, b) in start.iter().enumerate() {
@@ -652,45 +1132,79 @@ pub fn track(detections: &[Detection], s: &TrackerSettings) -> TrackResult {
                 .iter()
                 .map(|t| s.gate_px * (1.0 + 0.3 * t.misses.min(10) as f64))
                 .collect();
-            // Early in a track the prediction is poor: the distance counts less.
-            let sigma: Vec<f64> = tracks
-                .iter()
-                .map(|t| {
-                    0.4 * s.gate_px
-                        * match t.hist.len() {
-                            0 | 1 => 3.0,
-                            2 => 1.5,
-                            _ => 1.0,
-                        }
-                })
-                .collect();
-            let result = assign(&detections[f].blobs, &pred, &gate, expected);
-            for (k, l) in MARKED.iter().enumerate() {
-                let i = l.index();
-                match result[k] {
+            let sigma: Vec<f64> = tracks.iter().map(|t| t.sigma(s.gate_px)).collect();
+            let cands = candidates(&detections[f].blobs, &pred, expected);
+            let misses: Vec<usize> = tracks.iter().map(|t| t.misses).collect();
+            let meas = assign_frame(&cands, &pred, &gate, &sigma, &misses, &links);
+            let mut pts: Vec<TrackedPoint> = (0..MARKED.len())
+                .map(|k| match meas[k] {
                     Some((c, mass, shared)) => {
                         let r = mass / expected;
                         let cm = r.min(1.0 / r).clamp(0.0, 1.0).sqrt();
                         let dd = d2(pred[k], c).sqrt();
-                        let cd = (-0.5 * (dd / sigma[k]).powi(2)).exp();
+                        // A wrong blob is a marker spacing off, more than
+                        // 5 px; the prediction's own spread adds to that.
+                        let cd = (-0.5 * (dd / (sigma[k] + 5.0)).powi(2)).exp();
                         let conf = cm * cd * if shared { 0.85 } else { 1.0 };
-                        frames[f].points[i] = TrackedPoint {
+                        TrackedPoint {
                             px: c,
                             confidence: conf.clamp(0.0, 1.0),
                             predicted: false,
-                        };
-                        tracks[k].push(c, true);
-                    }
-                    None => {
-                        frames[f].points[i] = TrackedPoint {
-                            px: pred[k],
-                            confidence: 0.0,
-                            predicted: true,
-                        };
-                        if pred[k][0].is_finite() {
-                            tracks[k].push(pred[k], false);
                         }
                     }
+                    None => TrackedPoint {
+                        px: pred[k],
+                        confidence: 0.0,
+                        predicted: true,
+                    },
+                })
+                .collect();
+            // A lost pelvis marker from the other two: the cluster is rigid.
+            let seen: Vec<usize> = (0..3).filter(|&i| meas[PELVIS[i]].is_some()).collect();
+            if seen.len() == 2 {
+                let q: Vec<[f64; 2]> = seen.iter().map(|&i| pelvis_template[i]).collect();
+                let p: Vec<[f64; 2]> = seen.iter().map(|&i| pts[PELVIS[i]].px).collect();
+                let (cq, cp, [c, sn]) = rigid_fit(&q, &p);
+                let i = (0..3).find(|i| !seen.contains(i)).unwrap_or(0);
+                let t = pelvis_template[i];
+                let (x, y) = (t[0] - cq[0], t[1] - cq[1]);
+                let conf = 0.8
+                    * pts[PELVIS[seen[0]]]
+                        .confidence
+                        .min(pts[PELVIS[seen[1]]].confidence);
+                pts[PELVIS[i]] = TrackedPoint {
+                    px: [cp[0] + c * x - sn * y, cp[1] + sn * x + c * y],
+                    confidence: conf,
+                    predicted: false,
+                };
+            }
+            // A coasted leg marker keeps its segment's length from its parent.
+            for &(child, parent) in &LEG {
+                let (pc, pp) = (pts[child], pts[parent]);
+                if pc.predicted && pc.px[0].is_finite() && pp.px[0].is_finite() {
+                    let li = LINKS
+                        .iter()
+                        .position(|&l| l == (child, parent))
+                        .expect("leg links are links");
+                    let d = d2(pc.px, pp.px).sqrt();
+                    if d > 1e-6 {
+                        let k = links[li] / d;
+                        pts[child].px = [
+                            pp.px[0] + k * (pc.px[0] - pp.px[0]),
+                            pp.px[1] + k * (pc.px[1] - pp.px[1]),
+                        ];
+                    }
+                }
+            }
+            for (k, l) in MARKED.iter().enumerate() {
+                frames[f].points[l.index()] = pts[k];
+                if pts[k].px[0].is_finite() {
+                    if let Some((c, _, _)) = meas[k]
+                        && pred[k][0].is_finite()
+                    {
+                        tracks[k].learn(d2(c, pred[k]).sqrt(), s.gate_px);
+                    }
+                    tracks[k].push(pts[k].px, !pts[k].predicted);
                 }
             }
         }
@@ -746,33 +1260,24 @@ where
     Ok(track(&det, s))
 }
 
-/// Renders one exposure of the virtual swimmer as the synthetic camera does
-/// (exposure `[end_s − 1/fps, end_s]`, `blur_samples` sub-exposures
-/// averaged, sensor noise; not interlaced), for tests and benchmarks. The
-/// true positions belong to mid-exposure.
+/// Renders one frame of the virtual swimmer as the synthetic camera does
+/// (the frame period ends at `end_s`; exposure and blur as `rs` says;
+/// sensor noise; not interlaced), for tests and benchmarks. Returns the
+/// instant the true positions belong to: mid-exposure.
 pub fn render_exposure(
     sw: &crate::sim::swimmer::VirtualSwimmer,
     end_s: f64,
     fps: f64,
     rs: &crate::video::render::RenderSettings,
     rng: &mut crate::sim::rng::Rng,
-    scratch: &mut Vec<RgbImage>,
+    scratch: &mut crate::video::render::ExposureScratch,
     out: &mut RgbImage,
-) {
+) -> f64 {
     use crate::video::render;
-    let n = rs.blur_samples.max(1);
-    let period = 1.0 / fps;
-    if n == 1 {
-        render::render(sw, end_s - 0.5 * period, 0.0, rs, out);
-    } else {
-        scratch.resize_with(n, || RgbImage::new(rs.width, rs.height));
-        for (k, img) in scratch.iter_mut().enumerate() {
-            let t = end_s - period + (k as f64 + 0.5) / n as f64 * period;
-            render::render(sw, t, 0.0, rs, img);
-        }
-        render::average_into(scratch, out);
-    }
+    let (a, b) = render::exposure_window(end_s, 1.0 / fps, rs);
+    render::render_exposure(sw, a, b, 0.0, rs, scratch, out);
     render::add_noise(out, rs.noise_sd, rng);
+    0.5 * (a + b)
 }
 
 #[cfg(test)]
@@ -781,10 +1286,8 @@ mod tests {
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
     use crate::video::render::{RenderSettings, render, view_at};
 
-    /// NOT MET YET: the hip cluster loses a pelvis marker after the first
-    /// frames (assignment of whole blobs to the nearest prediction).
+    /// Sharp frames: every marker within 0.5 px and confident.
     #[test]
-    #[ignore]
     fn markers_are_found_where_the_truth_says() {
         let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
         let rs = RenderSettings::default();
@@ -835,21 +1338,20 @@ mod debug {
     fn dump_blobs() {
         let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
         let rs = RenderSettings {
-            blur_samples: 3,
+            motion_blur: true,
             noise_sd: 2.0,
             ..Default::default()
         };
         let mut img = RgbImage::new(rs.width, rs.height);
         let mut rng = crate::sim::rng::Rng::new(3);
-        let mut sc = Vec::new();
+        let mut sc = Default::default();
         let mut dets = Vec::new();
         let mut truths = Vec::new();
         for k in 0..12 {
             let end = 0.7 + (k + 1) as f64 / 50.0;
-            render_exposure(&sw, end, 50.0, &rs, &mut rng, &mut sc, &mut img);
+            let t = render_exposure(&sw, end, 50.0, &rs, &mut rng, &mut sc, &mut img);
             let img = RgbImage::decode_jpeg(&img.encode_jpeg(85).unwrap()).unwrap();
             let d = detect(&img, &TrackerSettings::default());
-            let t = end - 0.01;
             let v = view_at(&sw, t, &rs);
             println!("frame {k} bbox {:?} blobs {}", d.bbox, d.blobs.len());
             let tr: Vec<[f64; 2]> = MARKED
@@ -884,6 +1386,140 @@ mod debug {
                     d2(p.px, truths[k][j]).sqrt()
                 );
             }
+        }
+    }
+}
+#[cfg(test)]
+mod motion_dump {
+    use super::*;
+    use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
+    use crate::video::render::{RenderSettings, view_at};
+    /// Figures only: image speeds and spacing of the markers on t1
+    /// (`cargo test --lib dump_marker_motion -- --ignored --nocapture`).
+    #[test]
+    #[ignore]
+    fn dump_marker_motion() {
+        let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
+        let rs = RenderSettings::default();
+        let at = |t: f64| {
+            let v = view_at(&sw, t, &rs);
+            sw.pose(t).points.map(|p| v.to_px(p, &rs))
+        };
+        let mut vmax = [0.0f64; 10];
+        let mut dmin = [[f64::INFINITY; 10]; 10];
+        for k in 0..400 {
+            let t = 1.0 + k as f64 * 0.005;
+            let (a, b) = (at(t), at(t + 0.02));
+            for l in 0..10 {
+                vmax[l] = vmax[l].max(d2(a[l], b[l]).sqrt());
+                for m in 0..10 {
+                    dmin[l][m] = dmin[l][m].min(d2(a[l], a[m]).sqrt());
+                }
+            }
+        }
+        for l in MARKED {
+            let i = l.index();
+            let near = MARKED
+                .iter()
+                .filter(|m| **m != l)
+                .map(|m| (dmin[i][m.index()], m.name()))
+                .fold((f64::INFINITY, ""), |a, b| if b.0 < a.0 { b } else { a });
+            println!(
+                "{:<13} max {:.1} px/frame, nearest {} at {:.1} px",
+                l.name(),
+                vmax[i],
+                near.1,
+                near.0
+            );
+        }
+    }
+}
+#[cfg(test)]
+mod fraction_dump {
+    use super::*;
+    use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
+    use crate::video::render::{RenderSettings, view_at};
+    /// Diagnostic only: blobs and the marker/suit fractions (percent) around
+    /// one landmark of the blurred t1 film (`DUMP_SEED`, `DUMP_FROM`,
+    /// `DUMP_TO`, `DUMP_LANDMARK` as an index into `Landmark::ALL`).
+    #[test]
+    #[ignore]
+    fn dump_fractions() {
+        let env = |k: &str, d: usize| {
+            std::env::var(k)
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(d)
+        };
+        let seed = env("DUMP_SEED", 1) as u64;
+        let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, seed));
+        let rs = RenderSettings {
+            motion_blur: true,
+            noise_sd: 2.0,
+            ..Default::default()
+        };
+        let mut rng = crate::sim::rng::Rng::new(seed ^ 0xF11);
+        let mut img = RgbImage::new(rs.width, rs.height);
+        let mut sc = Default::default();
+        let env = |k: &str, d: usize| {
+            std::env::var(k)
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(d)
+        };
+        let (from, to, li) = (
+            env("DUMP_FROM", 11),
+            env("DUMP_TO", 16),
+            env("DUMP_LANDMARK", 0),
+        );
+        for k in 0..to {
+            let end = 0.7 + (k + 1) as f64 / 50.0;
+            let t = render_exposure(&sw, end, 50.0, &rs, &mut rng, &mut sc, &mut img);
+            if k < from {
+                continue;
+            }
+            let dec = RgbImage::decode_jpeg(&img.encode_jpeg(85).unwrap()).unwrap();
+            let v = view_at(&sw, t, &rs);
+            let lm = Landmark::ALL[li];
+            let toe = v.to_px(sw.pose(t).get(lm), &rs);
+            let t0 = v.to_px(sw.pose(t - 0.01).get(lm), &rs);
+            let t1 = v.to_px(sw.pose(t + 0.01).get(lm), &rs);
+            println!("frame {k} toe {toe:.1?} from {t0:.1?} to {t1:.1?}");
+            for (seed, grow) in [(0.28, 0.27)] {
+                let ts = TrackerSettings {
+                    seed_fraction: seed,
+                    grow_fraction: grow,
+                    ..Default::default()
+                };
+                let d = detect(&dec, &ts);
+                for b in &d.blobs {
+                    if d2(b.centre, toe).sqrt() < 45.0 {
+                        println!(
+                            "  {seed}/{grow}: blob {:.2?} mass {:.1} n {} err {:.2}",
+                            b.centre,
+                            b.mass,
+                            b.pixels.len(),
+                            d2(b.centre, toe).sqrt()
+                        );
+                    }
+                }
+            }
+            let (d, fr) = detect_with_fractions(&dec, &TrackerSettings::default());
+            let fr = fr.unwrap();
+            println!(
+                "  bbox {:?} roi x0 {} y0 {} w {} h {}",
+                d.bbox, fr.x0, fr.y0, fr.w, fr.h
+            );
+            let mut grid = String::new();
+            for dy in -14i32..=14 {
+                for dx in -8i32..=8 {
+                    let (x, y) = ((toe[0] as i32 + dx) as usize, (toe[1] as i32 + dy) as usize);
+                    let (m, su) = fr.at(x, y).unwrap_or((f32::NAN, f32::NAN));
+                    grid.push_str(&format!("{:4.0}/{:<3.0}", 100.0 * m, 100.0 * su));
+                }
+                grid.push('\n');
+            }
+            println!("{grid}");
         }
     }
 }
