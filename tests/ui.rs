@@ -459,11 +459,41 @@ fn cursor_shows_the_frame_nearest_in_time() {
     assert!(h.state().feedback.playing);
     // No solver results yet.
     assert!(h.query_by_label("no solver results yet").is_some());
-    std::fs::write(dir.join("results.json"), r#"{"thrust_mean_n": 41.5}"#).unwrap();
+    // Results written by another tool are picked up.
+    std::fs::write(dir.join("results.json"), r#"{"mean_thrust_n": 41.5}"#).unwrap();
     h.state_mut().feedback.results_checked = None;
+    wait(&mut h, "the results", 10.0, |a| {
+        !a.feedback.results.stored.is_empty()
+    });
     h.step();
+    assert!(h.query_by_label("41.5 N").is_some());
+    // The digitiser on the same run: ten clicks set frame 0's points in
+    // body order and move to frame 1; undo takes the last back; saved and
+    // reopened, the points are the same.
+    h.state_mut().tab = Tab::Digitise;
     h.step();
-    assert!(h.query_by_label("thrust_mean_n").is_some());
+    click(&mut h, "Digitise this run");
+    assert!(h.query_by_label_contains("frame 0 / 200").is_some());
+    for k in 0..10 {
+        h.state_mut().digitiser.click([3.0 + k as f64, 20.5]);
+    }
+    h.step();
+    assert_eq!(h.state().digitiser.frame, 1);
+    assert!(h.query_by_label_contains("frame 1 / 200").is_some());
+    h.state_mut().digitiser.click([7.0, 8.0]);
+    click(&mut h, "Undo");
+    let st = &h.state().digitiser;
+    assert_eq!((st.frame, st.landmark), (1, 0));
+    let pts = st.dig.as_ref().unwrap().series.points[0];
+    assert!(st.dig.as_ref().unwrap().series.points[1][0][0].is_nan());
+    click(&mut h, "Save");
+    assert!(dir.join("digitised.csv").exists());
+    let frame_t = h.state().feedback.run.as_ref().unwrap().frame_t.clone();
+    h.state_mut().digitiser.start(dir.clone(), &frame_t);
+    let back = h.state().digitiser.dig.as_ref().unwrap().series.points[0];
+    for (a, b) in pts.iter().zip(&back) {
+        assert!((a[0] - b[0]).abs() < 1e-3 && (a[1] - b[1]).abs() < 1e-3);
+    }
     drop(h);
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -28,15 +28,17 @@ pub enum Tab {
     Calibration,
     Feedback,
     Overlay,
+    Digitise,
     Browser,
 }
 
 impl Tab {
-    const ALL: [Tab; 5] = [
+    const ALL: [Tab; 6] = [
         Tab::Operator,
         Tab::Calibration,
         Tab::Feedback,
         Tab::Overlay,
+        Tab::Digitise,
         Tab::Browser,
     ];
     fn label(self) -> &'static str {
@@ -45,6 +47,7 @@ impl Tab {
             Tab::Calibration => "Calibration",
             Tab::Feedback => "Feedback",
             Tab::Overlay => "Overlay",
+            Tab::Digitise => "Digitise",
             Tab::Browser => "Runs",
         }
     }
@@ -82,6 +85,7 @@ pub struct App {
     pub stop_pressed: Option<Instant>,
     /// The recording IMUs' live traces.
     pub imu_live: Option<crate::run::imu::SharedImuLive>,
+    pub digitiser: super::digitiser::DigitiserState,
     ctx: egui::Context,
 }
 
@@ -118,6 +122,7 @@ impl App {
             solves: Vec::new(),
             stop_pressed: None,
             imu_live: None,
+            digitiser: Default::default(),
             ctx: ctx.clone(),
         };
         if start_rig {
@@ -339,6 +344,7 @@ impl App {
             Tab::Calibration => calibration::show(ui, self),
             Tab::Feedback => feedback::show(ui, self),
             Tab::Overlay => overlay::show(ui, self),
+            Tab::Digitise => super::digitiser::show(ui, self),
             Tab::Browser => browser::show(ui, self),
         });
         athlete::show_viewport(&ctx, self);
@@ -499,6 +505,9 @@ fn walkthrough_step(app: &mut App) {
     let idle = app.busy.is_none();
     let root = egui::ViewportId::ROOT;
     app.ctx.request_repaint();
+    if app.athlete.open {
+        app.ctx.request_repaint_of(athlete::viewport_id());
+    }
     match step {
         // Devices up: calibrate with the simulated weights.
         0 if app.rig_ready() && app.status.daq_connected && el > 2.0 => {
@@ -664,7 +673,8 @@ fn walkthrough_step(app: &mut App) {
             shot(app, "athlete", athlete::viewport_id());
             next(app);
         }
-        18 if el > 1.5 => {
+        // The athlete window answers the screenshot on its next paint.
+        18 if el > 6.0 => {
             eprintln!("{}", app.report_timing());
             app.ctx
                 .send_viewport_cmd_to(root, egui::ViewportCommand::Close);

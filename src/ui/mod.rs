@@ -7,6 +7,7 @@ pub mod app;
 pub mod athlete;
 pub mod browser;
 pub mod calibration;
+pub mod digitiser;
 pub mod export;
 pub mod feedback;
 pub mod operator;
