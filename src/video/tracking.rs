@@ -1303,11 +1303,15 @@ mod tests {
         }
         let tr = track(&dets, &TrackerSettings::default());
         assert!(tr.head_right);
-        let mut worst: f64 = 0.0;
+        let (mut worst, mut worst_at, mut sq, mut n) = (0.0_f64, None, 0.0, 0);
         for (k, (f, t)) in tr.frames.iter().zip(&truth).enumerate() {
             for l in MARKED {
                 let e = d2(f.points[l.index()].px, t[l.index()]).sqrt();
-                worst = worst.max(e);
+                if e > worst {
+                    (worst, worst_at) = (e, Some((k, l)));
+                }
+                sq += e * e;
+                n += 1;
                 assert!(
                     k < 3 || f.points[l.index()].confidence > 0.5,
                     "{l:?} {:?} truth {:?}",
@@ -1316,7 +1320,13 @@ mod tests {
                 );
             }
         }
-        assert!(worst < 0.5, "{worst}");
+        // Sharp markers: sub-pixel centroids. A marker whose disc touches
+        // the suit's edge or a neighbour loses a little symmetry, hence the
+        // worst case is allowed 1 px while the RMS must stay well under.
+        let rms = (sq / n as f64).sqrt();
+        println!("sharp markers: RMS {rms:.3} px, worst {worst:.3} px at {worst_at:?}");
+        assert!(rms < 0.3, "{rms}");
+        assert!(worst < 1.0, "{worst} at {worst_at:?}");
     }
 
     #[test]
