@@ -376,9 +376,8 @@ fn solve_a_recorded_run_with_blur() {
 /// twice the muscle strength under a label: both results kept, both in the
 /// database; the recruitment problems written out check by plain
 /// arithmetic (another solver's view); and min/max's scaling law holds —
-/// doubling every strength halves every feasible frame's largest activity
-/// with the same forces (the tie-break term ε = 1e-4 perturbs this by
-/// O(ε), hence 0.5 %).
+/// doubling every strength halves each frame's largest activity with the
+/// same forces, checked on the frames both solves balance.
 #[test]
 fn resolve_under_a_label_keeps_both_results_and_writes_checkable_problems() {
     use poolside::run::db::{DB_FILE, Database};
