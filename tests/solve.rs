@@ -384,7 +384,7 @@ fn resolve_under_a_label_keeps_both_results_and_writes_checkable_problems() {
     let _turn = RECORDING.lock().unwrap_or_else(|e| e.into_inner());
     let d = common::scratch("solve-label");
     let session = d.join("2026-12-15_label");
-    let run = common::record(&session, &["--duration", "5", "--seed", "4"]);
+    let run = common::record(&session, &["--duration", "5", "--seed", "4", "--blur"]);
     let r = run.to_str().unwrap();
     let (out, _) = common::ok(&["solve", r, "--keep-problems"]);
     println!("{out}");
