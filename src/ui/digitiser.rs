@@ -151,7 +151,7 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
             st.frame += 1;
         }
         ui.separator();
-        egui::ComboBox::from_id_salt("dig-landmark")
+        egui::ComboBox::new("dig-landmark", "point")
             .selected_text(format!("click: {}", l.name()))
             .show_ui(ui, |ui| {
                 for (i, m) in Landmark::ALL.iter().enumerate() {

@@ -354,7 +354,7 @@ fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState, speed: 
             fb.playing = false;
             fb.step_frames(1);
         }
-        egui::ComboBox::from_id_salt("speed")
+        egui::ComboBox::new("speed", "speed")
             .selected_text(format!("×{speed}"))
             .show_ui(ui, |ui| {
                 for v in [0.1, 0.25, 0.5, 1.0, 2.0] {

@@ -382,7 +382,7 @@ pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
     } else {
         let names: Vec<String> = res.stored.iter().map(|s| s.settings.describe()).collect();
         let mut pick = res.shown;
-        egui::ComboBox::from_id_salt("result-pick")
+        egui::ComboBox::new("result-pick", "result")
             .selected_text(names.get(pick).cloned().unwrap_or_default())
             .show_ui(ui, |ui| {
                 for (i, n) in names.iter().enumerate() {
