@@ -129,10 +129,11 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
     } else {
         ui.allocate_space(egui::vec2(avail.x, video_h));
     }
+    // Borrowed, not cloned: this runs every frame.
     let series = if live {
         None
     } else {
-        app.feedback.results.series.clone()
+        app.feedback.results.series.as_ref()
     };
     let plot_h = if series.is_some() {
         ui.available_height() / 2.0 - 4.0
@@ -171,7 +172,7 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
                     .width(3.0),
             );
         });
-        if let Some(sr) = &series {
+        if let Some(sr) = series {
             let pts = super::rundata::decimate(&sr.thrust_t_s, &sr.thrust_n, a, b, 1000);
             Plot::new("athlete-thrust")
                 .height(ui.available_height() - 4.0)

@@ -59,6 +59,16 @@ impl DigitiserState {
         }
     }
 
+    /// Undoes (or redoes) the last edit and goes to where it was.
+    pub fn step_history(&mut self, redo: bool) {
+        let Some(d) = self.dig.as_mut() else { return };
+        let at = if redo { d.redo() } else { d.undo() };
+        if let Some((f, l)) = at {
+            self.frame = f;
+            self.landmark = l.index();
+        }
+    }
+
     pub fn save(&mut self) {
         let (Some(d), Some(dir)) = (&self.dig, &self.run_dir) else {
             return;
@@ -81,15 +91,11 @@ fn keys(ui: &egui::Ui, st: &mut DigitiserState) {
         let undo = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Z));
         let redo = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Y));
         let save = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::S));
-        if let Some(d) = st.dig.as_mut() {
-            if undo && let Some((f, l)) = d.undo() {
-                st.frame = f;
-                st.landmark = l.index();
-            }
-            if redo && let Some((f, l)) = d.redo() {
-                st.frame = f;
-                st.landmark = l.index();
-            }
+        if undo {
+            st.step_history(false);
+        }
+        if redo {
+            st.step_history(true);
         }
         if save {
             st.save();
@@ -168,21 +174,15 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
             .add_enabled(cu, egui::Button::new("Undo"))
             .on_hover_text("Ctrl+Z")
             .clicked()
-            && let Some(d) = st.dig.as_mut()
-            && let Some((f, m)) = d.undo()
         {
-            st.frame = f;
-            st.landmark = m.index();
+            st.step_history(false);
         }
         if ui
             .add_enabled(cr, egui::Button::new("Redo"))
             .on_hover_text("Ctrl+Y")
             .clicked()
-            && let Some(d) = st.dig.as_mut()
-            && let Some((f, m)) = d.redo()
         {
-            st.frame = f;
-            st.landmark = m.index();
+            st.step_history(true);
         }
         if ui.button("Next flagged").on_hover_text("N").clicked()
             && let Some((f, m)) = st.dig.as_ref().and_then(|d| d.next_flagged(st.frame))

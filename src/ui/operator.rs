@@ -111,6 +111,29 @@ impl LiveTrace {
     }
 }
 
+/// A live trace's plot: the last window, linked in time with the others,
+/// not draggable (it follows the data).
+fn live_plot<'a>(
+    id: &'a str,
+    y_label: &'a str,
+    h: f32,
+    group: egui::Id,
+    (x0, x1): (f64, f64),
+) -> Plot<'a> {
+    Plot::new(id)
+        .height(h)
+        .link_axis(group, [true, false])
+        .x_axis_label("time (s)")
+        .y_axis_label(y_label)
+        .legend(Legend::default())
+        .include_x(x0)
+        .include_x(x1)
+        .auto_bounds([true, true])
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+}
+
 const IMU_COLORS: [egui::Color32; 4] = [
     egui::Color32::from_rgb(40, 160, 70),
     egui::Color32::from_rgb(150, 60, 190),
@@ -543,71 +566,49 @@ fn live_view(ui: &mut egui::Ui, app: &mut App) {
                     .map(|i| lt.t[i])
                     .collect()
             };
-            Plot::new("live-velocity")
-                .height(h)
-                .link_axis(group, [true, false])
-                .x_axis_label("time (s)")
-                .y_axis_label("velocity (m/s)")
-                .legend(Legend::default())
-                .include_x(last - w)
-                .include_x(last)
-                .auto_bounds([true, true])
-                .allow_drag(false)
-                .allow_zoom(false)
-                .allow_scroll(false)
-                .show(ui, |p| {
-                    p.line(
-                        Line::new("velocity", PlotPoints::from(v))
-                            .color(VELOCITY_COLOR)
-                            .width(1.5),
+            live_plot(
+                "live-velocity",
+                "velocity (m/s)",
+                h,
+                group,
+                (last - w, last),
+            )
+            .show(ui, |p| {
+                p.line(
+                    Line::new("velocity", PlotPoints::from(v))
+                        .color(VELOCITY_COLOR)
+                        .width(1.5),
+                );
+                for t in &led_times {
+                    p.vline(
+                        VLine::new("LED flash", *t).color(egui::Color32::from_rgb(230, 190, 0)),
                     );
-                    for t in &led_times {
-                        p.vline(
-                            VLine::new("LED flash", *t).color(egui::Color32::from_rgb(230, 190, 0)),
+                }
+            });
+            live_plot("live-force", "total force (N)", h, group, (last - w, last)).show(ui, |p| {
+                p.line(
+                    Line::new("force", PlotPoints::from(lt.series(&lt.force, w)))
+                        .color(FORCE_COLOR)
+                        .width(1.5),
+                );
+            });
+            if !imu.is_empty() {
+                live_plot(
+                    "live-imu",
+                    "IMU segment rotation (deg)",
+                    h,
+                    group,
+                    (last - w, last),
+                )
+                .show(ui, |p| {
+                    for (k, (name, pts)) in imu.into_iter().enumerate() {
+                        p.line(
+                            Line::new(name, PlotPoints::from(pts))
+                                .color(IMU_COLORS[k % IMU_COLORS.len()])
+                                .width(1.2),
                         );
                     }
                 });
-            Plot::new("live-force")
-                .height(h)
-                .link_axis(group, [true, false])
-                .x_axis_label("time (s)")
-                .y_axis_label("total force (N)")
-                .legend(Legend::default())
-                .include_x(last - w)
-                .include_x(last)
-                .auto_bounds([true, true])
-                .allow_drag(false)
-                .allow_zoom(false)
-                .allow_scroll(false)
-                .show(ui, |p| {
-                    p.line(
-                        Line::new("force", PlotPoints::from(lt.series(&lt.force, w)))
-                            .color(FORCE_COLOR)
-                            .width(1.5),
-                    );
-                });
-            if !imu.is_empty() {
-                Plot::new("live-imu")
-                    .height(h)
-                    .link_axis(group, [true, false])
-                    .x_axis_label("time (s)")
-                    .y_axis_label("IMU segment rotation (deg)")
-                    .legend(Legend::default())
-                    .include_x(last - w)
-                    .include_x(last)
-                    .auto_bounds([true, true])
-                    .allow_drag(false)
-                    .allow_zoom(false)
-                    .allow_scroll(false)
-                    .show(ui, |p| {
-                        for (k, (name, pts)) in imu.into_iter().enumerate() {
-                            p.line(
-                                Line::new(name, PlotPoints::from(pts))
-                                    .color(IMU_COLORS[k % IMU_COLORS.len()])
-                                    .width(1.2),
-                            );
-                        }
-                    });
             }
         });
         ui.vertical(|ui| {

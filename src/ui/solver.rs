@@ -217,6 +217,7 @@ pub fn submit(app: &mut App, dir: PathBuf, settings: RunSolveSettings, since: In
 pub fn poll_events(app: &mut App) {
     let mut finished: Vec<(PathBuf, Option<String>)> = Vec::new();
     let mut messages: Vec<(bool, String)> = Vec::new();
+    let mut auto_took: Vec<f64> = Vec::new();
     if let Some(q) = &app.solver {
         for _ in 0..64 {
             let Ok(ev) = q.events().try_recv() else { break };
@@ -260,6 +261,10 @@ pub fn poll_events(app: &mut App) {
                             }
                         ),
                     ));
+                    // Auto solves (no label) count from Stop.
+                    if task.settings.label.is_none() {
+                        auto_took.push(took);
+                    }
                     task.state = TaskState::Done { summary };
                     finished.push((task.run_dir.clone(), task.settings.label.clone()));
                 }
@@ -275,13 +280,7 @@ pub fn poll_events(app: &mut App) {
         if err { app.error(m) } else { app.info(m) }
     }
     let ctx = app.ctx().clone();
-    for t in &app.solves {
-        if let (Some(took), TaskState::Done { .. }, None) = (t.took_s, &t.state, &t.settings.label)
-            && finished.iter().any(|(d, l)| d == &t.run_dir && l.is_none())
-        {
-            app.timing.stop_to_results_s.push(took);
-        }
-    }
+    app.timing.stop_to_results_s.extend(auto_took);
     for (dir, label) in finished {
         if app.feedback.run.as_ref().is_some_and(|r| r.dir == dir) {
             app.feedback.results.reload(&dir, label.clone(), &ctx);
