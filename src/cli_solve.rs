@@ -30,8 +30,9 @@ pub struct SolveArgs {
     /// Output folder (default for a run: the run folder).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Angle smoothing: none, butterworth[:HZ] (default 6 Hz), fourier[:N].
-    #[arg(long, default_value = "butterworth:6")]
+    /// Angle smoothing: kick[:R] (Butterworth at R × the kick frequency,
+    /// default 3), butterworth[:HZ] (the thesis's 6 Hz), fourier[:N], none.
+    #[arg(long, default_value = "kick:3")]
     pub filter: String,
     /// Pixel scale for pixel kinematics (default: from the height).
     #[arg(long)]

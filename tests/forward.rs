@@ -218,6 +218,9 @@ struct Recovery {
     /// RMS of the steering moment.
     moment_error: f64,
     work_out_plus_wake_j: f64,
+    /// The solver's work of the root residual (force and moment) over the
+    /// solved kicks: where the truth's steering moment shows.
+    residual_work_j: f64,
 }
 
 fn recovery(sw: &VirtualSwimmer, out: &SolveOutput) -> Recovery {
@@ -287,6 +290,7 @@ fn recovery(sw: &VirtualSwimmer, out: &SolveOutput) -> Recovery {
         net_work_solved_j: work(true),
         residual_rms_over_bw: res_rms / bw,
         work_out_plus_wake_j: out.lighthill.work_out_j + out.lighthill.wake_energy_j,
+        residual_work_j: m.energy.residual_force_work_j + m.energy.residual_moment_work_j,
     }
 }
 
@@ -297,7 +301,7 @@ fn report(tech: Technique, label: &str, r: &Recovery) {
         .map(|(n, e)| format!("{n} {:.2} %", 100.0 * e))
         .collect();
     println!(
-        "{tech} {label}: torque RMS error / peak: {}; net joint work true {:.1} J, solved {:.1} J ({:+.2} %); residual RMS {:.2} % BW, residual moment vs steering moment {:.1} % RMS; solver W_O + wake {:.1} J (true joint work / it: {:.4})",
+        "{tech} {label}: torque RMS error / peak: {}; net joint work true {:.1} J, solved {:.1} J ({:+.2} %); residual RMS {:.2} % BW, residual moment vs steering moment {:.1} % RMS; solver W_O + wake {:.1} J, residual work {:.1} J ((solved joint + residual work) / (W_O + wake): {:.4})",
         errs.join(", "),
         r.net_work_true_j,
         r.net_work_solved_j,
@@ -305,7 +309,8 @@ fn report(tech: Technique, label: &str, r: &Recovery) {
         100.0 * r.residual_rms_over_bw,
         100.0 * r.moment_error,
         r.work_out_plus_wake_j,
-        r.net_work_true_j / r.work_out_plus_wake_j
+        r.residual_work_j,
+        (r.net_work_solved_j + r.residual_work_j) / r.work_out_plus_wake_j
     );
 }
 
@@ -319,14 +324,16 @@ fn solve_truth(tech: Technique, smoothing: Smoothing, label: &str) -> Recovery {
 }
 
 /// Issue 12, point 4, from true points: joint torques within 1 % RMS of
-/// each joint's peak, net joint work within 2 %, the root residual ≤ 2 % of
-/// body weight RMS, and the joint work over whole kicks equal to the
-/// solver's W_O + wake energy within 5 %. Asserted on unfiltered points (the
-/// truth is smooth); the thesis's 6 Hz Butterworth and a 5-harmonic Fourier
-/// fit are solved too and their figures printed, the filters' own share of
-/// the error (the Butterworth cuts the kick's third harmonic, 8.3 Hz).
+/// each joint's peak, net joint work within 2 %, the root residual force
+/// ≤ 2 % of body weight RMS, and the work of the joints and of the root's
+/// residual moment (the truth's steering, see `sim::forward::Steering`)
+/// over whole kicks equal to the solver's W_O + wake energy within 5 %.
+/// Asserted on unfiltered points (the truth is smooth); the thesis's 6 Hz
+/// Butterworth and a 5-harmonic Fourier fit are solved too and their
+/// figures printed, the filters' own share of the error (the Butterworth
+/// cuts the kick's third harmonic, 6.9 Hz; the Fourier series cannot hold
+/// the steering's slow pitch and heave).
 #[test]
-#[ignore = "fails today (with the loads branch: lumbar 10 %, hips 4 %, residual 34 % BW on t1); run for the figures"]
 fn solver_recovers_the_truth_from_true_points() {
     for tech in [Technique::T1, Technique::T2] {
         solve_truth(
@@ -352,9 +359,98 @@ fn solver_recovers_the_truth_from_true_points() {
             "{tech}: net joint work"
         );
         assert!(r.residual_rms_over_bw <= 0.02, "{tech}: residual");
+        let input = r.net_work_solved_j + r.residual_work_j;
         assert!(
-            (r.net_work_solved_j - r.work_out_plus_wake_j).abs() <= 0.05 * r.work_out_plus_wake_j,
-            "{tech}: joint work vs W_O + wake"
+            (input - r.work_out_plus_wake_j).abs() <= 0.05 * r.work_out_plus_wake_j,
+            "{tech}: joint and residual work {input} J vs W_O + wake {} J",
+            r.work_out_plus_wake_j
         );
+    }
+}
+
+/// The forward swimmer filmed as the synthetic camera films it (640×480,
+/// 50 fps, motion blur, sensor noise 2, JPEG 85) and tracked: the solver's
+/// input a recording gives, in pixels, scaled from the athlete's height.
+fn filmed_input(sw: &VirtualSwimmer, t0: f64, frames: usize, smoothing: Smoothing) -> SolveInput {
+    use poolside::sim::rng::Rng;
+    use poolside::video::image::RgbImage;
+    use poolside::video::render::RenderSettings;
+    use poolside::video::tracking::{TrackerSettings, detect, render_exposure, track_with_times};
+    let fps = 50.0;
+    let rs = RenderSettings {
+        motion_blur: true,
+        noise_sd: 2.0,
+        ..Default::default()
+    };
+    let mut rng = Rng::new(0xF11);
+    let (mut img, mut scratch) = (RgbImage::new(rs.width, rs.height), Default::default());
+    let ts = TrackerSettings::default();
+    let (mut dets, mut t_mid) = (Vec::new(), Vec::new());
+    for k in 0..frames {
+        let end = t0 + (k + 1) as f64 / fps;
+        let mid = render_exposure(sw, end, fps, &rs, &mut rng, &mut scratch, &mut img);
+        let decoded = RgbImage::decode_jpeg(&img.encode_jpeg(85).unwrap()).unwrap();
+        dets.push(detect(&decoded, &ts));
+        t_mid.push(mid);
+    }
+    let tracked = track_with_times(&dets, &t_mid, &ts);
+    let span = frames as f64 / fps;
+    let vt: Vec<f64> = (0..=((span + 0.4) * 1000.0) as usize)
+        .map(|i| t0 - 0.2 + i as f64 * 1e-3)
+        .collect();
+    let vv = vt.iter().map(|&t| sw.velocity_m_s(t)).collect();
+    SolveInput {
+        kinematics: tracked.to_point_series(&t_mid),
+        velocity: VelocityInput::Series { t_s: vt, v_m_s: vv },
+        height_m: sw.params.height_m,
+        mass_kg: Some(sw.params.mass_kg),
+        body: poolside::model::body::BodyModel::default_model(),
+        settings: SolveSettings {
+            smoothing,
+            ..Default::default()
+        },
+        source: "forward-simulated swimmer (tracked video)".into(),
+        notes: Vec::new(),
+        extra: Vec::new(),
+    }
+}
+
+/// Issue 12, point 4, from tracked video: joint torques within 5 % RMS of
+/// each joint's peak, with the solver's default smoothing (a Butterworth at
+/// 3 × the kick frequency). Tracking noise (≈ 0.3 px, 1.5 mm) differentiated
+/// twice at 50 fps is tens of m/s² of acceleration noise, so the points must
+/// be smoothed; the cutoff passes most of the kick's third harmonic and
+/// stops the noise above it. The thesis's fixed 6 Hz is solved too and its
+/// figures printed: on t1's 2.75 Hz kick it cuts the third harmonic.
+#[test]
+fn solver_recovers_the_truth_from_tracked_video() {
+    for tech in [Technique::T1, Technique::T2] {
+        let sw = swimmer(tech);
+        let input = filmed_input(&sw, 1.0, 250, Smoothing::default());
+        let mut thesis = input.clone();
+        thesis.settings.smoothing = Smoothing::Butterworth { cutoff_hz: 6.0 };
+        let out = poolside::model::solve::solve(&thesis).expect("the solve runs");
+        report(
+            tech,
+            "tracked video, 6 Hz Butterworth",
+            &recovery(&sw, &out),
+        );
+        let out = poolside::model::solve::solve(&input).expect("the solve runs");
+        let r = recovery(&sw, &out);
+        report(tech, "tracked video, default (3 × f Butterworth)", &r);
+        for (n, e) in &r.torque_error {
+            assert!(
+                *e <= 0.05,
+                "{tech}: {n} torque error {:.2} % of peak from tracked video",
+                100.0 * e
+            );
+        }
+        // Filtering takes a little of the harmonics' power (−3 to −4 %);
+        // the residual grows with the noise the filter lets through.
+        assert!(
+            (r.net_work_solved_j / r.net_work_true_j - 1.0).abs() <= 0.06,
+            "{tech}: net joint work from tracked video"
+        );
+        assert!(r.residual_rms_over_bw <= 0.05, "{tech}: residual");
     }
 }

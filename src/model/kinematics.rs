@@ -920,15 +920,19 @@ impl AngleFilter {
     }
 }
 
-/// Least-squares fit of `mean + Σ a_h cos(hωt) + b_h sin(hωt)` (normal
-/// equations, small dense system), evaluated at `t_s`.
+/// Least-squares fit of `mean + slope·t + Σ a_h cos(hωt) + b_h sin(hωt)`
+/// (normal equations, small dense system), evaluated at `t_s`. The linear
+/// term carries what is not periodic: the hip's progress across the frame
+/// (a ramp, which a pure Fourier series turns into a saw-tooth of errors of
+/// tens of centimetres and the accelerations of hundreds of m/s² at the
+/// ends) and a slow drift of a mean angle.
 pub fn fourier_fit(
     t_s: &[f64],
     v: &[f64],
     frequency_hz: f64,
     harmonics: usize,
 ) -> Result<Vec<f64>, KinematicsError> {
-    let k = 1 + 2 * harmonics;
+    let k = 2 + 2 * harmonics;
     if !(frequency_hz.is_finite() && frequency_hz > 0.0) {
         return Err(KinematicsError::Filter(format!(
             "Fourier fit needs a positive kick frequency, got {frequency_hz}"
@@ -941,8 +945,11 @@ pub fn fourier_fit(
         });
     }
     let w = 2.0 * PI * frequency_hz;
+    // The ramp on [−1, 1] over the record keeps the normal equations
+    // conditioned like the harmonics.
+    let half_span = (0.5 * (t_s[t_s.len() - 1] - t_s[0])).max(f64::MIN_POSITIVE);
     let basis = |t: f64| -> Vec<f64> {
-        let mut b = vec![1.0];
+        let mut b = vec![1.0, t / half_span - 1.0];
         for h in 1..=harmonics {
             b.push((h as f64 * w * t).cos());
             b.push((h as f64 * w * t).sin());

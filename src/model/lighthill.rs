@@ -25,7 +25,8 @@ use std::ops::Range;
 
 use thiserror::Error;
 
-use crate::analysis::spline::{CubicSpline, EndCondition, SplineError, SplinePoint, uniform_grid};
+use crate::analysis::quintic::{Interpolant, SplineKind};
+use crate::analysis::spline::{CubicSpline, SplineError, SplinePoint, uniform_grid};
 
 /// Fresh water at pool temperature, kg/m³.
 pub const WATER_DENSITY_KG_M3: f64 = 1000.0;
@@ -149,8 +150,10 @@ pub struct LighthillSettings {
     pub resample_hz: f64,
     pub speed: SwimSpeed,
     pub tail_tangent: TailTangent,
-    /// End condition of the splines through the frames in time.
-    pub time_spline: EndCondition,
+    /// The splines through the frames in time (their second derivative is
+    /// the acceleration in the reactive force): quintic by default, see
+    /// [`crate::analysis::quintic`].
+    pub time_spline: SplineKind,
 }
 
 impl Default for LighthillSettings {
@@ -160,7 +163,7 @@ impl Default for LighthillSettings {
             resample_hz: 500.0,
             speed: SwimSpeed::BodyMean,
             tail_tangent: TailTangent::Auto,
-            time_spline: EndCondition::NotAKnot,
+            time_spline: SplineKind::Quintic,
         }
     }
 }
@@ -467,6 +470,30 @@ impl BodyMotion {
     /// add the global displacement `∫ U dt` from the first frame, along the
     /// way the head points. `speed` must be `Constant` or `Measured`.
     pub fn placed_in_pool(&self, speed: &SwimSpeed) -> Result<BodyMotion, LighthillError> {
+        self.placed_in_pool_at(speed, self.points() - 1)
+    }
+
+    /// As [`placed_in_pool`](Self::placed_in_pool), but the point that moves
+    /// with `∫ U dt` is `reference` (an index along the body): the point the
+    /// speed was measured at. A tow line belted at the waist measures the
+    /// hip; the hands move relative to it as the body flexes (in a `t1`
+    /// kick by ±2 cm at 2.3 Hz, about ±4 m/s² — a horizontal acceleration
+    /// of the whole body that the hand-fixed frame invents, and which the
+    /// inverse dynamics must then balance by a residual force at the root).
+    pub fn placed_in_pool_at(
+        &self,
+        speed: &SwimSpeed,
+        reference: usize,
+    ) -> Result<BodyMotion, LighthillError> {
+        if reference >= self.points() {
+            return Err(LighthillError::InvalidSetting {
+                name: "reference",
+                reason: format!(
+                    "point {reference} is not on the body ({} points)",
+                    self.points()
+                ),
+            });
+        }
         let dir = self.swim_direction()?;
         let (t0, t1) = (self.t_s[0], self.t_s[self.frames() - 1]);
         let displacement: Vec<f64> = match speed {
@@ -489,12 +516,11 @@ impl BodyMotion {
                     .collect()
             }
         };
-        let last = self.points() - 1;
         let x_m = self
             .x_m
             .iter()
             .zip(&displacement)
-            .map(|(row, d)| row.iter().map(|x| x - row[last] + dir * d).collect())
+            .map(|(row, d)| row.iter().map(|x| x - row[reference] + dir * d).collect())
             .collect();
         Ok(BodyMotion {
             t_s: self.t_s.clone(),
@@ -665,7 +691,7 @@ pub fn solve(
     let track =
         |rows: &[Vec<f64>], j: usize, sign: f64| -> Result<Vec<SplinePoint>, LighthillError> {
             let y: Vec<f64> = rows.iter().map(|r| sign * r[j]).collect();
-            Ok(CubicSpline::new(&motion.t_s, &y, settings.time_spline)?.evaluate_sorted(&grid))
+            Ok(Interpolant::new(&motion.t_s, &y, settings.time_spline)?.evaluate_sorted(&grid))
         };
     let mut xk = Vec::with_capacity(np);
     let mut zk = Vec::with_capacity(np);
@@ -1438,7 +1464,7 @@ mod tests {
         )
         .unwrap();
         let natural = kick.solve(&LighthillSettings {
-            time_spline: EndCondition::Natural,
+            time_spline: SplineKind::CubicNatural,
             ..Default::default()
         });
         let peak = truth.peak_thrust_n;

@@ -104,21 +104,49 @@ pub enum Smoothing {
     Fourier {
         harmonics: usize,
     },
+    /// The same Butterworth with its cutoff at `cutoff_per_kick` times the
+    /// detected kick frequency (6 Hz when no kick frequency is found). The
+    /// thesis's fixed 6 Hz suits its kicks of ≈ 2.2 Hz; at 2.75 Hz it cuts
+    /// into the kick's harmonics and the joint moments from it are 5–7 %
+    /// (of peak) off a simulated swimmer's known ones, where 3 × the kick
+    /// frequency keeps them within 3.6 % from tracked video
+    /// (`tests/forward.rs`, docs/validation.md).
+    KickButterworth {
+        cutoff_per_kick: f64,
+    },
 }
+
+/// The default cutoff of [`Smoothing::KickButterworth`], in kick
+/// frequencies.
+pub const CUTOFF_PER_KICK: f64 = 3.0;
 
 impl Default for Smoothing {
     fn default() -> Self {
-        Smoothing::Butterworth { cutoff_hz: 6.0 }
+        Smoothing::KickButterworth {
+            cutoff_per_kick: CUTOFF_PER_KICK,
+        }
     }
 }
 
 impl std::str::FromStr for Smoothing {
     type Err = String;
-    /// `none`, `butterworth[:HZ]`, `fourier[:N]`.
+    /// `none`, `butterworth[:HZ]`, `kick[:R]`, `fourier[:N]`.
     fn from_str(s: &str) -> Result<Self, String> {
         let (kind, arg) = s.split_once(':').unwrap_or((s, ""));
         match kind {
             "none" => Ok(Smoothing::None),
+            "kick" => {
+                let r: f64 = if arg.is_empty() {
+                    CUTOFF_PER_KICK
+                } else {
+                    arg.parse()
+                        .map_err(|_| format!("bad cutoff ratio '{arg}'"))?
+                };
+                if !(r.is_finite() && r > 0.0) {
+                    return Err(format!("cutoff ratio must be positive, got {arg}"));
+                }
+                Ok(Smoothing::KickButterworth { cutoff_per_kick: r })
+            }
             "butterworth" => Ok(Smoothing::Butterworth {
                 cutoff_hz: if arg.is_empty() {
                     6.0
@@ -134,7 +162,7 @@ impl std::str::FromStr for Smoothing {
                 },
             }),
             o => Err(format!(
-                "unknown filter '{o}' (none, butterworth[:HZ], fourier[:N])"
+                "unknown filter '{o}' (none, butterworth[:HZ], kick[:R], fourier[:N])"
             )),
         }
     }
@@ -625,6 +653,15 @@ pub fn solve(input: &SolveInput) -> Result<SolveOutput, SolveError> {
     let filter = match st.smoothing {
         Smoothing::None => AngleFilter::None,
         Smoothing::Butterworth { cutoff_hz } => AngleFilter::Butterworth { cutoff_hz },
+        Smoothing::KickButterworth { cutoff_per_kick } => match f {
+            Some(frequency_hz) => AngleFilter::Butterworth {
+                cutoff_hz: cutoff_per_kick * frequency_hz,
+            },
+            None => {
+                notes.push("no kick frequency for a kick-relative cutoff: 6 Hz Butterworth".into());
+                AngleFilter::Butterworth { cutoff_hz: 6.0 }
+            }
+        },
         Smoothing::Fourier { harmonics } => match f {
             Some(frequency_hz) => AngleFilter::Fourier {
                 harmonics,
@@ -685,7 +722,9 @@ pub fn solve(input: &SolveInput) -> Result<SolveOutput, SolveError> {
         z_m,
     };
     let speed = input.velocity.to_speed();
-    let placed = coarse.placed_in_pool(&speed)?;
+    // The tow line is belted at the waist: the hip moves with its speed.
+    let hip = CHAIN.iter().position(|l| *l == Landmark::Hip).unwrap_or(3);
+    let placed = coarse.placed_in_pool_at(&speed, hip)?;
     let (motion, depth) = placed.restrip(&body.depth_m_at_joints(&body.joint_a_m), &body.a_m)?;
     // The depth on the strip points comes from the profile itself, not from
     // interpolating the joints' depths.

@@ -11,8 +11,8 @@
 //!   solver's strip body (same strips, same depth profile),
 //!   `f = −(∂/∂t − ∂/∂a u)(m w n)`: the rate of change of the water's normal
 //!   momentum `m w n` beside each strip and its convective part, the
-//!   derivative along the body of `u m w n` (flux at the strip ends: the mean
-//!   of the neighbouring strips, `u m w n` of the toes at the trailing edge,
+//!   derivative along the body of `u m w n` (flux at the strip ends: the
+//!   point's, with the tangent bisecting the strips', `u m w n` of the toes at the trailing edge,
 //!   zero at the finger tips as in eq. 4.10); plus the trailing-edge force
 //!   `½ m w² τ` at the toe tip. Summed over the body this is exactly eq. 4.10,
 //!   the T(t), Q(t) the solver reports. The part `−m (a·n) n` depends on the
@@ -117,6 +117,9 @@ pub struct Mechanics {
     foot_twin: Option<usize>,
     toe_local_m: [f64; 2],
     tail_mass_kg_m: f64,
+    /// Added mass per length at each point between strips (the breadth
+    /// there), for the convective flux.
+    point_mass_kg_m: Vec<f64>,
     /// Thesis eq. 5.1's frontal area, m².
     pub drag_area_m2: f64,
     /// Each model joint's target.
@@ -260,6 +263,11 @@ impl Mechanics {
             foot_twin: Some(find("foot_l")?),
             toe_local_m,
             tail_mass_kg_m: added_mass_kg_m(body.depth_m[0], WATER_DENSITY_KG_M3),
+            point_mass_kg_m: body
+                .depth_m
+                .iter()
+                .map(|&d| added_mass_kg_m(d, WATER_DENSITY_KG_M3))
+                .collect(),
             drag_area_m2: params.kick_amplitude_m * hip_breadth,
             strips,
             model,
@@ -367,7 +375,7 @@ impl Mechanics {
         let ns = self.strips.len();
         let mut sp = Vec::with_capacity(ns);
         let mut f0 = Vec::with_capacity(ns);
-        let mut flux = Vec::with_capacity(ns);
+        let mut tangent = Vec::with_capacity(ns);
         let mut normal = Vec::with_capacity(ns);
         let mut strip_v = Vec::with_capacity(ns);
         for s in &self.strips {
@@ -380,7 +388,7 @@ impl Mechanics {
             let w_dot0 = dot(a0, n) - om * u;
             let k = on * s.mass_kg_m * s.length_m;
             f0.push(sub(scale(-k * w_dot0, n), scale(-k * om * w, tau)));
-            flux.push(scale(on * u * s.mass_kg_m * w, n));
+            tangent.push(tau);
             sp.push(p);
             normal.push(n);
             strip_v.push(v);
@@ -400,18 +408,29 @@ impl Mechanics {
         let mt = on * self.tail_mass_kg_m;
         let g0 = scale(u_t * mt * w_t, n_t);
         let f_tail = scale(0.5 * mt * w_t * w_t, tau_t);
+        // The flux u m w n at the points between strips, as the solver
+        // takes it: the point's own velocity, the tangent bisecting the two
+        // strips', the added mass of the point's breadth. (Averaging the
+        // strips' fluxes instead differs by O(Δa) where the breadth or the
+        // tangent jumps, ≈ 1 % of the small wrist moment.)
+        let mut flux = vec![[0.0, 0.0]; ns + 1];
+        flux[0] = g0;
+        for i in 1..ns {
+            let s = &self.strips[i];
+            let start = sub(s.centre_local_m, scale(0.5 * s.length_m, s.tangent_local));
+            let (_, v, _) = point(s.body, start);
+            let b = add(tangent[i - 1], tangent[i]);
+            let bl = dot(b, b).sqrt().max(1e-12);
+            let tau = scale(1.0 / bl, b);
+            let n = perp(tau);
+            let (w, u) = (dot(v, n), dot(v, tau));
+            flux[i] = scale(on * u * self.point_mass_kg_m[i] * w, n);
+        }
         for i in 0..ns {
-            // ∫ ∂/∂a (u m w n) over the strip = G(end) − G(start).
-            let g_lo = if i == 0 {
-                g0
-            } else {
-                scale(0.5, add(flux[i - 1], flux[i]))
-            };
-            let g_hi = if i + 1 == ns {
-                [0.0, 0.0]
-            } else {
-                scale(0.5, add(flux[i], flux[i + 1]))
-            };
+            // ∫ ∂/∂a (u m w n) over the strip = G(end) − G(start); no flux
+            // at the finger tips.
+            let g_lo = flux[i];
+            let g_hi = flux[i + 1];
             f0[i] = add(f0[i], sub(g_hi, g_lo));
             f0[i][0] += self.strips[i].drag_share * drag;
             let j = jac(sp[i]);
@@ -688,7 +707,7 @@ impl Default for Steering {
             k_depth_rad_m: 0.6,
             k_depth_int_rad_m_s: 0.1,
             depth_limit_rad: 0.5,
-            filter_s: 0.08,
+            filter_s: 0.15,
         }
     }
 }
@@ -965,10 +984,14 @@ impl ForwardSwimmer {
         [v[0], v[1]]
     }
 
+    /// The landmarks at `t_s`, with the pool's x origin where the hip is at
+    /// t = 0 (as the prescribed swimmer's: the camera and the tow line
+    /// start there; the settling run before it is not in the pool frame).
     pub fn pose(&self, t_s: f64) -> Pose {
         let j = self.joint_angles(t_s);
         let hip = self.hip_m(t_s);
-        self.targets.pose_from(&j, hip)
+        let x0 = self.hip_m(0.0)[0];
+        self.targets.pose_from(&j, [hip[0] - x0, hip[1]])
     }
 }
 

@@ -8,7 +8,11 @@ pub mod dynamics;
 pub mod model;
 pub mod muscles;
 
-use crate::analysis::spline::CubicSpline;
+use crate::analysis::quintic::{Interpolant, SplineKind};
+
+/// The splines of the coordinates in time: their second derivatives are
+/// the segments' accelerations (see [`crate::analysis::quintic`]).
+pub(crate) const TIME_SPLINE: SplineKind = SplineKind::Quintic;
 use crate::model::recruitment::{
     Recruiter, RecruitmentRecord, RecruitmentSettings, RecruitmentStatus,
 };
@@ -371,10 +375,10 @@ pub fn solve(
     let dt = grid[1] - grid[0];
     let mut q = vec![vec![0.0; nq]; n];
     let mut qd = vec![vec![0.0; nq]; n];
-    let splines: Vec<CubicSpline> = (0..nq)
+    let splines: Vec<Interpolant> = (0..nq)
         .map(|c| {
             let col: Vec<f64> = motion.q.iter().map(|r| r[c]).collect();
-            CubicSpline::not_a_knot(&motion.t_s, &col)
+            Interpolant::new(&motion.t_s, &col, TIME_SPLINE)
                 .map_err(|e| MusculoError::Kinematics(e.to_string()))
         })
         .collect::<Result<_, _>>()?;
@@ -916,10 +920,10 @@ mod velocity_tests {
         let lt: Vec<f64> = (0..=400)
             .map(|k| k as f64 * t[t.len() - 1] / 400.0)
             .collect();
-        let spl: Vec<crate::analysis::spline::CubicSpline> = (0..m.n_q())
+        let spl: Vec<Interpolant> = (0..m.n_q())
             .map(|c| {
                 let col: Vec<f64> = mo.q.iter().map(|r| r[c]).collect();
-                crate::analysis::spline::CubicSpline::not_a_knot(&mo.t_s, &col).unwrap()
+                Interpolant::new(&mo.t_s, &col, TIME_SPLINE).unwrap()
             })
             .collect();
         let load = LoadSeries {

@@ -69,7 +69,7 @@ fn model_pose_matches_the_landmarks() {
 /// The acceptance: integrating the forward dynamics (Lagrangian,
 /// an independent formulation) under the computed joint moments, the root
 /// residual and the same external loads reproduces the prescribed joint
-/// angles within 0.5° over one kick cycle.
+/// accelerations, and the joint angles within 1° over one kick cycle.
 #[test]
 fn forward_dynamics_round_trip_reproduces_the_motion() {
     let sw = swimmer();
@@ -134,8 +134,17 @@ fn forward_dynamics_round_trip_reproduces_the_motion() {
     let mut worst_deg: f64 = 0.0;
     let deriv =
         |q: &[f64], qd: &[f64], t: f64| forward_dynamics(&m, q, qd, &tau_at(t), &load_at(t));
+    let mut worst_acc: f64 = 0.0;
     for s in 0..steps {
         let t = t_start + s as f64 * h;
+        {
+            let (qt, qdt) = state_at(&mo, t);
+            let at = deriv(&qt, &qdt, t);
+            for c in 3..nq {
+                let sp = spline_of(&mo, c).evaluate(t).second;
+                worst_acc = worst_acc.max((at[c] - sp).abs());
+            }
+        }
         // RK4 on (q, q̇).
         let a1 = deriv(&q, &qd, t);
         let q2: Vec<f64> = (0..nq).map(|i| q[i] + 0.5 * h * qd[i]).collect();
@@ -156,13 +165,26 @@ fn forward_dynamics_round_trip_reproduces_the_motion() {
             worst_deg = worst_deg.max((q[3 + j] - truth[3 + j]).abs().to_degrees());
         }
     }
-    println!("round trip over one kick: worst joint-angle error {worst_deg:.4}°");
-    assert!(worst_deg < 0.5, "worst joint-angle error {worst_deg}°");
+    println!(
+        "round trip over one kick: worst joint-angle error {worst_deg:.4}°, worst joint acceleration mismatch {worst_acc:.4} rad/s²"
+    );
+    // The direct check: at the true states, the forward dynamics under the
+    // computed moments gives the spline's joint accelerations (measured
+    // 2e-4 rad/s² of peaks ~500 rad/s²; the 1 kHz moment samples are
+    // interpolated linearly, hence not round-off).
+    assert!(
+        worst_acc < 0.01,
+        "joint acceleration mismatch {worst_acc} rad/s²"
+    );
+    // Open loop over a whole kick the light foot's small mismatches grow
+    // (0.0004° after 50 ms, 0.47° after 300 ms: the chain is unstable
+    // without feedback), so the drift bound is looser than the mismatch.
+    assert!(worst_deg < 1.0, "worst joint-angle error {worst_deg}°");
 }
 
-fn spline_of(mo: &Motion, c: usize) -> crate::analysis::spline::CubicSpline {
+fn spline_of(mo: &Motion, c: usize) -> crate::analysis::quintic::Interpolant {
     let col: Vec<f64> = mo.q.iter().map(|r| r[c]).collect();
-    crate::analysis::spline::CubicSpline::not_a_knot(&mo.t_s, &col).unwrap()
+    crate::analysis::quintic::Interpolant::new(&mo.t_s, &col, super::TIME_SPLINE).unwrap()
 }
 
 fn interp_q(mo: &Motion, t: f64) -> Vec<f64> {
