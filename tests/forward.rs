@@ -320,6 +320,19 @@ fn solve_truth(tech: Technique, smoothing: Smoothing, label: &str) -> Recovery {
     let out = poolside::model::solve::solve(&input).expect("the solve runs");
     let r = recovery(&sw, &out);
     report(tech, label, &r);
+    let m = out.muscles.as_ref().unwrap();
+    println!(
+        "  mean thrust {:.1} N, W_O {:.1} J, W_M {:.1} J, eta_P {:?}, mean largest activity {:.3}, kick amplitude {:?} m, St {:?}, verdict {:?} ({})",
+        out.lighthill.mean_thrust_n,
+        out.lighthill.work_out_j,
+        m.muscle_work_j,
+        out.propulsive_efficiency,
+        m.mean_max_activity,
+        out.kick_amplitude_m,
+        out.strouhal,
+        out.quality.verdict,
+        out.quality.reasons.join("; ")
+    );
     r
 }
 

@@ -160,6 +160,112 @@ impl PointSeries {
         added
     }
 
+    /// Bridges gaps longer than `max_gap` frames (and at most `period_s`
+    /// long) from the neighbouring kicks: the point one kick period earlier
+    /// and one later, where those were measured, shifted so the bridge
+    /// meets the measured frames at both ends (a linear correction carries
+    /// the drift of a kick: the camera's pan, a change of speed). Underwater
+    /// kicking repeats itself to within a few per cent from kick to kick,
+    /// where a smooth curve across half a kick cuts the toe's turn.
+    /// Bridged points get confidence 0, as interpolated ones do (the
+    /// quality checks count them); only measured points are sources. Returns the points bridged per landmark.
+    pub fn bridge_periodic(&mut self, period_s: f64, max_gap: usize) -> Vec<(String, usize)> {
+        let nf = self.frames();
+        let mut report = Vec::new();
+        if !(period_s.is_finite() && period_s > 0.0) || nf < 4 {
+            return report;
+        }
+        let measured: Vec<[bool; N_POINTS]> = self
+            .points
+            .iter()
+            .map(|p| std::array::from_fn(|i| finite2(p[i])))
+            .collect();
+        let t = self.t_s.clone();
+        // The measured value of point `i` at time `x`: cubic through four
+        // measured frames around it (linear where only two are).
+        let at = |pts: &[[[f64; 2]; N_POINTS]], i: usize, x: f64| -> Option<[f64; 2]> {
+            let k = t.partition_point(|&v| v <= x);
+            if k == 0 || k >= nf {
+                return None;
+            }
+            let (a, b) = (k - 1, k);
+            if !(measured[a][i] && measured[b][i]) {
+                return None;
+            }
+            let u = (x - t[a]) / (t[b] - t[a]);
+            let mut out = [0.0; 2];
+            let four = a >= 1 && b + 1 < nf && measured[a - 1][i] && measured[b + 1][i];
+            for (c, o) in out.iter_mut().enumerate() {
+                let (p1, p2) = (pts[a][i][c], pts[b][i][c]);
+                *o = if four {
+                    // Catmull–Rom on (nearly) uniform frames.
+                    let (p0, p3) = (pts[a - 1][i][c], pts[b + 1][i][c]);
+                    let (m1, m2) = (0.5 * (p2 - p0), 0.5 * (p3 - p1));
+                    let (u2, u3) = (u * u, u * u * u);
+                    (2.0 * u3 - 3.0 * u2 + 1.0) * p1
+                        + (u3 - 2.0 * u2 + u) * m1
+                        + (-2.0 * u3 + 3.0 * u2) * p2
+                        + (u3 - u2) * m2
+                } else {
+                    p1 + u * (p2 - p1)
+                };
+            }
+            Some(out)
+        };
+        let source = self.points.clone();
+        for l in self.needed() {
+            let i = l.index();
+            let mut count = 0;
+            let mut f = 0;
+            while f < nf {
+                if measured[f][i] {
+                    f += 1;
+                    continue;
+                }
+                let a = f;
+                while f < nf && !measured[f][i] {
+                    f += 1;
+                }
+                let b = f;
+                if b - a <= max_gap || a == 0 || b >= nf || t[b] - t[a - 1] > period_s {
+                    continue;
+                }
+                let (ta, tb) = (t[a - 1], t[b]);
+                let mut sum = vec![[0.0; 2]; b - a];
+                let mut used = 0;
+                for shift in [-period_s, period_s] {
+                    let Some(src): Option<Vec<[f64; 2]>> =
+                        (a - 1..=b).map(|k| at(&source, i, t[k] + shift)).collect()
+                    else {
+                        continue;
+                    };
+                    let (first, last) = (src[0], src[src.len() - 1]);
+                    for (j, k) in (a..b).enumerate() {
+                        let w = (t[k] - ta) / (tb - ta);
+                        for c in 0..2 {
+                            let ea = source[a - 1][i][c] - first[c];
+                            let eb = source[b][i][c] - last[c];
+                            sum[j][c] += src[j + 1][c] + ea + w * (eb - ea);
+                        }
+                    }
+                    used += 1;
+                }
+                if used == 0 {
+                    continue;
+                }
+                for (j, k) in (a..b).enumerate() {
+                    self.points[k][i] = [sum[j][0] / used as f64, sum[j][1] / used as f64];
+                    self.confidence[k][i] = 0.0;
+                    count += 1;
+                }
+            }
+            if count > 0 {
+                report.push((l.name().to_string(), count));
+            }
+        }
+        report
+    }
+
     /// Frames `r` only.
     pub fn slice(&self, r: std::ops::Range<usize>) -> Self {
         Self {
@@ -1208,6 +1314,76 @@ pub fn strouhal(amplitude_m: f64, frequency_hz: f64, speed_m_s: f64) -> Option<f
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 15-frame gap (0.3 s, most of a 2.75 Hz kick) in every point of the
+    /// virtual swimmer's t1 swim, filmed at 50 fps with the camera following
+    /// at the mean speed: bridged from the neighbouring kicks, the points
+    /// are within 1 cm of the truth (the swim's slow speed swing and the
+    /// kick's own drift are what is left); the cubic across the same gap
+    /// misses the toe's turn by decimetres. Measured: 0.02 cm against 25 cm.
+    #[test]
+    fn a_long_gap_is_bridged_from_the_neighbouring_kicks() {
+        use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
+        let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
+        let (fps, n) = (50.0, 200);
+        let mut s = PointSeries::new(Units::Metres);
+        for k in 0..n {
+            let t = 1.0 + k as f64 / fps;
+            let mut p = sw.pose(t).points;
+            // The camera pans at the mean speed.
+            for q in &mut p {
+                q[0] -= sw.params.mean_velocity_m_s * t;
+            }
+            s.push(t, p, [1.0; N_POINTS]);
+        }
+        let truth = s.clone();
+        let gap = 90..105;
+        for f in gap.clone() {
+            for i in 0..N_POINTS {
+                s.points[f][i] = nan2();
+            }
+        }
+        let mut cubic = s.clone();
+        let period = 1.0 / sw.params.kick_frequency_hz;
+        let report = s.bridge_periodic(period, 4);
+        assert!(
+            report.iter().any(|(n, c)| n == "toe_tip" && *c == 15),
+            "{report:?}"
+        );
+        let worst = |a: &PointSeries| -> f64 {
+            let mut w: f64 = 0.0;
+            for f in gap.clone() {
+                for l in [
+                    Landmark::ToeTip,
+                    Landmark::Ankle,
+                    Landmark::Knee,
+                    Landmark::Hip,
+                    Landmark::Fingertip,
+                ] {
+                    let (p, q) = (a.points[f][l.index()], truth.points[f][l.index()]);
+                    w = w.max(dist(p, q));
+                }
+            }
+            w
+        };
+        let e = worst(&s);
+        cubic.fill_gaps(20, 0.5).unwrap();
+        let ec = worst(&cubic);
+        println!(
+            "15-frame gap: worst point {:.2} cm bridged from the kicks, {:.1} cm by a cubic",
+            100.0 * e,
+            100.0 * ec
+        );
+        assert!(e < 0.01, "{e} m");
+        assert!(ec > 5.0 * e);
+        assert!(s.confidence[95][Landmark::ToeTip.index()] < LOW_CONFIDENCE);
+        // A gap longer than a kick is left alone.
+        let mut long = truth.clone();
+        for f in 60..90 {
+            long.points[f][Landmark::ToeTip.index()] = nan2();
+        }
+        assert!(long.bridge_periodic(period, 4).is_empty());
+    }
 
     #[test]
     fn dropped_frames_come_back_as_gaps_on_a_uniform_time_base() {

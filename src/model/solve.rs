@@ -532,6 +532,43 @@ pub fn solve(input: &SolveInput) -> Result<SolveOutput, SolveError> {
             raw.to_metres(Some(s))?
         }
     };
+    // Gaps up to a kick long are bridged from the neighbouring kicks (see
+    // `PointSeries::bridge_periodic`); the kick period comes from the whole
+    // kicks of the stretches as they are.
+    let mut metres = metres;
+    let mut durations: Vec<f64> = Vec::new();
+    for r in &stretches {
+        let mut k = metres.slice(r.clone());
+        if k.fill_gaps(max_gap, input.body.elbow_ratio).is_err() {
+            continue;
+        }
+        let toe: Vec<f64> = k
+            .points
+            .iter()
+            .map(|p| p[Landmark::ToeTip.index()][1])
+            .collect();
+        durations.extend(
+            detect_kicks(&k.t_s, &toe)
+                .iter()
+                .map(|k| k.end_s - k.start_s),
+        );
+    }
+    if durations.len() >= 2 && !metres.long_gaps(max_gap).is_empty() {
+        let period_s = super::kinematics::median(&mut durations).unwrap_or(f64::NAN);
+        let bridged = metres.bridge_periodic(period_s, max_gap);
+        if !bridged.is_empty() {
+            notes.push(format!(
+                "gaps of up to one kick ({period_s:.3} s) bridged from the neighbouring kicks: {}",
+                bridged
+                    .iter()
+                    .map(|(n, c)| format!("{n} {c}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+    }
+    let metres = metres;
+    let stretches = metres.stretches(max_gap, 8);
     let long_gaps = metres.long_gaps(max_gap);
     let mut best: Option<Stretch> = None;
     let mut stretch_kicks: Vec<(std::ops::Range<usize>, Vec<Kick>)> = Vec::new();
