@@ -181,34 +181,51 @@ impl PointSeries {
             .map(|p| std::array::from_fn(|i| finite2(p[i])))
             .collect();
         let t = self.t_s.clone();
-        // The measured value of point `i` at time `x`: cubic through four
-        // measured frames around it (linear where only two are).
+        // The value of point `i` at time `x` from measured frames: the cubic
+        // through the two measured frames before and the two after it (linear
+        // through one and one), looking no further than a short gap away, so
+        // a source may itself have lost a frame or two.
+        let reach = max_gap + 2;
         let at = |pts: &[[[f64; 2]; N_POINTS]], i: usize, x: f64| -> Option<[f64; 2]> {
             let k = t.partition_point(|&v| v <= x);
             if k == 0 || k >= nf {
                 return None;
             }
-            let (a, b) = (k - 1, k);
-            if !(measured[a][i] && measured[b][i]) {
+            let before: Vec<usize> = (k.saturating_sub(reach)..k)
+                .rev()
+                .filter(|&f| measured[f][i])
+                .take(2)
+                .collect();
+            let after: Vec<usize> = (k..(k + reach).min(nf))
+                .filter(|&f| measured[f][i])
+                .take(2)
+                .collect();
+            let (Some(&b0), Some(&a0)) = (before.first(), after.first()) else {
+                return None;
+            };
+            // The bracketing frames must be close: a short gap at most.
+            if a0 - b0 > max_gap + 1 {
                 return None;
             }
-            let u = (x - t[a]) / (t[b] - t[a]);
+            let nodes: Vec<usize> = if before.len() == 2 && after.len() == 2 {
+                vec![before[1], b0, a0, after[1]]
+            } else {
+                vec![b0, a0]
+            };
             let mut out = [0.0; 2];
-            let four = a >= 1 && b + 1 < nf && measured[a - 1][i] && measured[b + 1][i];
             for (c, o) in out.iter_mut().enumerate() {
-                let (p1, p2) = (pts[a][i][c], pts[b][i][c]);
-                *o = if four {
-                    // Catmull–Rom on (nearly) uniform frames.
-                    let (p0, p3) = (pts[a - 1][i][c], pts[b + 1][i][c]);
-                    let (m1, m2) = (0.5 * (p2 - p0), 0.5 * (p3 - p1));
-                    let (u2, u3) = (u * u, u * u * u);
-                    (2.0 * u3 - 3.0 * u2 + 1.0) * p1
-                        + (u3 - 2.0 * u2 + u) * m1
-                        + (-2.0 * u3 + 3.0 * u2) * p2
-                        + (u3 - u2) * m2
-                } else {
-                    p1 + u * (p2 - p1)
-                };
+                // Lagrange through the nodes (non-uniform frame times).
+                *o = nodes
+                    .iter()
+                    .map(|&j| {
+                        let w: f64 = nodes
+                            .iter()
+                            .filter(|&&m| m != j)
+                            .map(|&m| (x - t[m]) / (t[j] - t[m]))
+                            .product();
+                        w * pts[j][i][c]
+                    })
+                    .sum();
             }
             Some(out)
         };
@@ -1320,7 +1337,8 @@ mod tests {
     /// at the mean speed: bridged from the neighbouring kicks, the points
     /// are within 1 cm of the truth (the swim's slow speed swing and the
     /// kick's own drift are what is left); the cubic across the same gap
-    /// misses the toe's turn by decimetres. Measured: 0.02 cm against 25 cm.
+    /// misses the toe's turn by decimetres. Measured: 0.23 cm (a source kick
+    /// itself two frames short) against 25 cm.
     #[test]
     fn a_long_gap_is_bridged_from_the_neighbouring_kicks() {
         use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
@@ -1338,7 +1356,9 @@ mod tests {
         }
         let truth = s.clone();
         let gap = 90..105;
-        for f in gap.clone() {
+        // The gap, and two frames lost in the kick before it (a source may
+        // have short gaps of its own).
+        for f in gap.clone().chain([78, 79]) {
             for i in 0..N_POINTS {
                 s.points[f][i] = nan2();
             }
@@ -1367,6 +1387,10 @@ mod tests {
             w
         };
         let e = worst(&s);
+        assert!(
+            !s.points[78][0][0].is_finite(),
+            "short gaps are left to the cubic"
+        );
         cubic.fill_gaps(20, 0.5).unwrap();
         let ec = worst(&cubic);
         println!(
