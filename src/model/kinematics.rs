@@ -162,7 +162,8 @@ impl PointSeries {
 
     /// Bridges gaps longer than `max_gap` frames (and at most `period_s`
     /// long) from the neighbouring kicks: the point one kick period earlier
-    /// and one later, where those were measured, shifted so the bridge
+    /// and one later (two, where neither neighbour was measured), where
+    /// those were measured, shifted so the bridge
     /// meets the measured frames at both ends (a linear correction carries
     /// the drift of a kick: the camera's pan, a change of speed). Underwater
     /// kicking repeats itself to within a few per cent from kick to kick,
@@ -250,7 +251,12 @@ impl PointSeries {
                 let (ta, tb) = (t[a - 1], t[b]);
                 let mut sum = vec![[0.0; 2]; b - a];
                 let mut used = 0;
-                for shift in [-period_s, period_s] {
+                // The kicks either side; two kicks away only where neither
+                // neighbour was measured (gaps a kick apart).
+                for shift in [-period_s, period_s, -2.0 * period_s, 2.0 * period_s] {
+                    if used > 0 && shift.abs() > 1.5 * period_s {
+                        break;
+                    }
                     let Some(src): Option<Vec<[f64; 2]>> =
                         (a - 1..=b).map(|k| at(&source, i, t[k] + shift)).collect()
                     else {
@@ -1401,6 +1407,17 @@ mod tests {
         assert!(e < 0.01, "{e} m");
         assert!(ec > 5.0 * e);
         assert!(s.confidence[95][Landmark::ToeTip.index()] < LOW_CONFIDENCE);
+        // Gaps a kick apart: the middle one comes from two kicks away.
+        let mut three = truth.clone();
+        for f in (72..87).chain(90..105).chain(108..123) {
+            for i in 0..N_POINTS {
+                three.points[f][i] = nan2();
+            }
+        }
+        three.bridge_periodic(period, 4);
+        let e3 = worst(&three);
+        println!("three gaps a kick apart: worst point {:.2} cm", 100.0 * e3);
+        assert!(e3 < 0.01, "{e3} m");
         // A gap longer than a kick is left alone.
         let mut long = truth.clone();
         for f in 60..90 {

@@ -439,7 +439,9 @@ pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
             });
             ui.end_row();
             ui.label("filter");
-            ui.text_edit_singleline(&mut res.form.filter);
+            ui.text_edit_singleline(&mut res.form.filter).on_hover_text(
+                "kick[:R]: Butterworth at R × the kick frequency (default 3); butterworth[:HZ]: fixed cutoff (the thesis's 6 Hz); fourier[:N]: N harmonics of the kick; none",
+            );
             ui.end_row();
             ui.label("");
             ui.checkbox(
