@@ -35,6 +35,11 @@ pub const REQUIRED: [Landmark; 7] = [
 ];
 /// Below this confidence a point is flagged for the digitiser.
 pub const LOW_CONFIDENCE: f64 = 0.5;
+/// Confidence given to a point bridged from the neighbouring kicks
+/// ([`PointSeries::bridge_periodic`]): not measured (below
+/// [`LOW_CONFIDENCE`]), and told apart from points interpolated by a curve
+/// (confidence 0), which the quality checks count separately.
+pub const BRIDGED_CONFIDENCE: f64 = 0.25;
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum KinematicsError {
@@ -168,8 +173,8 @@ impl PointSeries {
     /// the drift of a kick: the camera's pan, a change of speed). Underwater
     /// kicking repeats itself to within a few per cent from kick to kick,
     /// where a smooth curve across half a kick cuts the toe's turn.
-    /// Bridged points get confidence 0, as interpolated ones do (the
-    /// quality checks count them); only measured points are sources. Returns the points bridged per landmark.
+    /// Bridged points get [`BRIDGED_CONFIDENCE`]; only measured points are
+    /// sources. Returns the points bridged per landmark.
     pub fn bridge_periodic(&mut self, period_s: f64, max_gap: usize) -> Vec<(String, usize)> {
         let nf = self.frames();
         let mut report = Vec::new();
@@ -278,7 +283,7 @@ impl PointSeries {
                 }
                 for (j, k) in (a..b).enumerate() {
                     self.points[k][i] = [sum[j][0] / used as f64, sum[j][1] / used as f64];
-                    self.confidence[k][i] = 0.0;
+                    self.confidence[k][i] = BRIDGED_CONFIDENCE;
                     count += 1;
                 }
             }
@@ -1406,7 +1411,10 @@ mod tests {
         );
         assert!(e < 0.01, "{e} m");
         assert!(ec > 5.0 * e);
-        assert!(s.confidence[95][Landmark::ToeTip.index()] < LOW_CONFIDENCE);
+        assert_eq!(
+            s.confidence[95][Landmark::ToeTip.index()],
+            BRIDGED_CONFIDENCE
+        );
         // Gaps a kick apart: the middle one comes from two kicks away.
         let mut three = truth.clone();
         for f in (72..87).chain(90..105).chain(108..123) {

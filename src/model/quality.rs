@@ -3,7 +3,7 @@
 //! result can be trusted, and why those limits. Muscle checks decide the
 //! muscle figures; the others decide everything.
 
-use super::kinematics::LOW_CONFIDENCE;
+use super::kinematics::{BRIDGED_CONFIDENCE, LOW_CONFIDENCE};
 use super::results::{Check, Quality, Verdict};
 use super::solve::SolveOutput;
 use crate::sim::swimmer::Landmark;
@@ -78,21 +78,29 @@ fn body_extent(out: &SolveOutput) -> Option<f64> {
 
 /// Share of the solved frames' points that were not seen with confidence
 /// (interpolated across a gap or dropped frame, or coasted by the tracker).
-fn uncertain_share(out: &SolveOutput) -> Option<f64> {
-    let (mut bad, mut all) = (0usize, 0usize);
+/// Shares of the solved points (elbow aside) that were (interpolated or
+/// tracked with low confidence, bridged from the neighbouring kicks).
+fn unmeasured_shares(out: &SolveOutput) -> (Option<f64>, Option<f64>) {
+    let (mut bad, mut bridged, mut all) = (0usize, 0usize, 0usize);
     for f in out.frames_solved.clone() {
-        let c = out.points.confidence.get(f)?;
+        let Some(c) = out.points.confidence.get(f) else {
+            return (None, None);
+        };
         for l in Landmark::ALL {
             if l == Landmark::Elbow {
                 continue;
             }
             all += 1;
-            if c[l.index()] < LOW_CONFIDENCE {
+            let c = c[l.index()];
+            if c == BRIDGED_CONFIDENCE {
+                bridged += 1;
+            } else if c < LOW_CONFIDENCE {
                 bad += 1;
             }
         }
     }
-    (all > 0).then(|| bad as f64 / all as f64)
+    let share = |n: usize| (all > 0).then(|| n as f64 / all as f64);
+    (share(bad), share(bridged))
 }
 
 /// All checks of a solve.
@@ -162,15 +170,26 @@ pub fn assess(out: &SolveOutput) -> Quality {
         Invalid,
         "with arms overhead the finger tips are about 0.75 of the stature from the hip; no point of the body can be farther than the stature",
     ));
+    let (uncertain, bridged) = unmeasured_shares(out);
     c.push(Check::new(
         "points_uncertain_share",
         "share of points interpolated or tracked with low confidence",
-        uncertain_share(out),
+        uncertain,
         "",
         [None, Some(0.25)],
         [None, Some(0.5)],
         Invalid,
         "short gaps and dropped frames are bridged smoothly; at ~18 frames a kick, bridging a quarter of the points keeps the kick's shape (the validity table tests 15 % drops), half of them does not",
+    ));
+    c.push(Check::new(
+        "points_bridged_share",
+        "share of points bridged from the neighbouring kicks",
+        bridged,
+        "",
+        [None, Some(0.4)],
+        [None, Some(0.6)],
+        Invalid,
+        "a gap of up to one kick is filled from the kicks beside it, which underwater kicking repeats closely (0.2 cm worst error on the virtual swimmer's 15-frame gap); once more than two points in five are copies the kicks are no longer measured independently, and past three in five the run is mostly copies",
     ));
     // Physical plausibility for a human doing underwater undulatory swimming.
     let h = out.height_m;
