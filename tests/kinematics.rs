@@ -486,37 +486,29 @@ fn dropped_frames_leave_gaps_not_wrong_points() {
     }
 }
 
-/// Issue 11's acceptance on a representative subset (the full table of
-/// seeds 1–20 is `poolside bench validity`): runs recorded through the real
-/// record path (simulated devices, the synthetic camera in real time, so a
-/// busy machine drops frames of its own on top of the injected ones) and
-/// solved by `poolside solve`. No run may be `valid` outside the
-/// tolerances (kick frequency within 1 %, St within 3 % of the swimmer's
-/// truth), and the sharp runs and the runs with dropped frames must be
-/// valid wherever the camera's longest gap leaves the data whole: at most
-/// 8 frames (the solver bridges 10 today; a kick over a longer gap is the
-/// solver's to exclude). A busy machine's camera can drop far more (a
-/// third of the frames was seen with other builds running); such a run
-/// must still not be valid outside tolerance. The injected runs here are
-/// at most 8 frames long; the table uses 15.
-///
-/// Ignored for now (`cargo test --test kinematics recorded_runs -- --ignored
-/// --nocapture`): with today's `valid` flag a starved camera's run (a third
-/// to over half of the frames dropped while other builds ran) is passed as
-/// valid with St 4–9 % low, the toe's amplitude lost where the solver
-/// interpolates across 5–10 dropped frames. The quality verdict (gaps
-/// filled, `tracking_longest_gap_frames`, `tracking_frames_dropped`) is
-/// what must catch it.
+/// Issue 11's acceptance table in small (the full table, seeds 1–20 ×
+/// {sharp, blur} × {no drops, 15 % drops in runs of up to 15 frames}, is
+/// `poolside bench validity`; its figures are in docs/validation.md): runs
+/// recorded through the real record path (simulated devices, the
+/// synthetic camera in real time, so a busy machine drops frames of its
+/// own on top of the injected ones) and solved by `poolside solve`. Seed 4
+/// is the table's hardest: its injected drops take a quarter of the frames.
+/// No run may be `valid` outside the tolerances (kick frequency within 1 %,
+/// St within 3 % of the swimmer's truth); a run that is not valid must say
+/// why; and where the camera's longest gap is at most 15 frames (the
+/// injected ones; gaps up to a kick are bridged from the neighbouring
+/// kicks) and at most about a quarter of the frames is lost, the run must
+/// be valid. A starved camera (a loaded machine) can drop far more; such a
+/// run must still not be valid outside tolerance.
 #[test]
-#[ignore]
 fn recorded_runs_are_valid_within_tolerance_or_say_why() {
     use poolside::bench_validity::{Case, row, run_case, summary};
     let exe = std::path::Path::new(env!("CARGO_BIN_EXE_poolside"));
     let root = std::env::temp_dir().join(format!("poolside-validity-test-{}", std::process::id()));
     let session = root.join("2026-12-18_validity");
     let mut rs = Vec::new();
-    for seed in [4, 5] {
-        for drops in [None, Some((0.15, 8))] {
+    for seed in [4] {
+        for drops in [None, Some((0.15, 15))] {
             for blur in [false, true] {
                 let case = Case {
                     seed,
@@ -534,13 +526,25 @@ fn recorded_runs_are_valid_within_tolerance_or_say_why() {
         println!("{l}");
     }
     let _ = std::fs::remove_dir_all(&root);
+    // Data the chain must turn into a valid result: no camera gap longer
+    // than the injected 15 frames, and no more lost than the injected
+    // drops take at worst (a quarter of seed 4's frames). Beyond that a
+    // loaded machine's camera has lost single frames by the hundred; their
+    // interpolation makes the run questionable (`points_uncertain_share`).
+    let whole = |r: &poolside::bench_validity::CaseResult| {
+        r.longest_camera_gap.is_some_and(|g| g <= 15)
+            && match (r.frames_dropped, r.frames_recorded) {
+                (Some(d), Some(n)) => (d as f64) <= 0.26 * (n + d) as f64,
+                _ => false,
+            }
+    };
     for r in &rs {
         assert!(
             !r.valid() || r.within_tolerance(),
             "valid but outside tolerance: {}",
             row(r)
         );
-        if r.longest_camera_gap.is_some_and(|g| g <= 8) {
+        if whole(r) {
             assert!(r.valid(), "not valid: {}", row(r));
         } else {
             assert!(r.valid() || !r.reason.is_empty(), "no reason: {}", row(r));
@@ -548,10 +552,7 @@ fn recorded_runs_are_valid_within_tolerance_or_say_why() {
     }
     assert!(rs.iter().any(|r| r.frames_dropped.unwrap_or(0) >= 20));
     assert!(
-        rs.iter()
-            .filter(|r| r.longest_camera_gap.is_some_and(|g| g <= 8))
-            .count()
-            >= 2,
+        rs.iter().filter(|r| whole(r)).count() >= 2,
         "the camera was starved on nearly every run: nothing to judge"
     );
 }
