@@ -127,7 +127,7 @@ fn integrator_conserves_energy_and_the_root_balances() {
 }
 
 /// The simulated swimmer's own energy over whole kicks: the joints' work
-/// (with the steering moment's, which absorbs some) goes into the water, as
+/// goes into the water, as
 /// Lighthill's useful work plus the wake's energy (W_O = ∫ T U dt with U the
 /// hip's speed, E = ∫ ½ m w² u dt at the toes).
 /// It is not exact: the drag's work ∫ D U equals ∫ T U only through the
@@ -151,12 +151,17 @@ fn truth_joint_work_equals_useful_work_plus_wake() {
             wo + wake,
             wj / (wo + wake)
         );
-        // The steering moment's work belongs to the body's energy input too.
+        // The steering answers the body's drift, not the kick (notches at
+        // the kick's harmonics): its moment is the swimmer's trim and does
+        // next to no work over whole kicks, so the joints alone do the work.
         assert!(
-            (wj + steer - (wo + wake)).abs() < 0.05 * (wo + wake),
-            "{tech}: joint + steering work {} J vs W_O + wake {} J",
-            wj + steer,
+            (wj - (wo + wake)).abs() < 0.05 * (wo + wake),
+            "{tech}: joint work {wj} J vs W_O + wake {} J",
             wo + wake
+        );
+        assert!(
+            steer.abs() < 0.01 * (wo + wake),
+            "{tech}: steering work {steer} J"
         );
     }
 }

@@ -684,6 +684,14 @@ fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
 /// segment angles without the arms) towards a reference that a PI loop on
 /// the hip's depth sets. It is an external load the truth records; the
 /// inverse dynamics must find it as the residual moment at the root.
+///
+/// The orientation and depth signals pass notches at the kick frequency and
+/// its second and third harmonics before the PID: the body pitches and
+/// heaves with every kick, and a moment that follows that pitching does
+/// work on every kick (−27 J and +175 J over 10 kicks of t1 and t2 without
+/// the notches, 0 J with them). The moment left is the swimmer's trim, a
+/// near-constant 52 N·m (t1) and 47 N·m (t2), and the joints alone do the
+/// work the water takes (`tests/forward.rs`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Steering {
     /// Moment per radian of orientation error, per rad/s, per radian-second.
@@ -696,6 +704,9 @@ pub struct Steering {
     pub depth_limit_rad: f64,
     /// Time constant of each of the orientation's two low-pass stages, s.
     pub filter_s: f64,
+    /// Quality factor of the notches at the kick frequency and twice it
+    /// (0: no notches).
+    pub notch_q: f64,
 }
 
 impl Default for Steering {
@@ -707,14 +718,15 @@ impl Default for Steering {
             k_depth_rad_m: 0.6,
             k_depth_int_rad_m_s: 0.1,
             depth_limit_rad: 0.5,
-            filter_s: 0.15,
+            filter_s: 0.08,
+            notch_q: 2.0,
         }
     }
 }
 
 /// Integrator state: root q, q̇, and the steering (the orientation's two
 /// low-pass stages, the integrals of the depth and orientation errors).
-type State = [f64; 10];
+type State = [f64; 16];
 
 /// One stored sample of the ground truth.
 #[derive(Debug, Clone, PartialEq)]
@@ -1020,6 +1032,13 @@ impl Ctx<'_> {
     fn orientation_error(&self, y: &State) -> (f64, f64) {
         let st = &self.steer;
         let (phi, rate) = (y[7], (y[6] - y[7]) / st.filter_s);
+        if st.notch_q > 0.0 {
+            // The depth's proportional term rides in the filtered signal
+            // (see `notches`): the hip heaves with the kick too.
+            let reference = self.pitch_ref
+                + (st.k_depth_int_rad_m_s * y[8]).clamp(-st.depth_limit_rad, st.depth_limit_rad);
+            return (phi - reference, rate);
+        }
         let depth_err = -self.targets.params.depth_m - y[1];
         let reference = self.pitch_ref
             + (st.k_depth_rad_m * depth_err + st.k_depth_int_rad_m_s * y[8])
@@ -1049,7 +1068,41 @@ impl Ctx<'_> {
         (q, qd, qdd)
     }
 
+    /// The orientation measure through notches at the kick frequency and
+    /// its second and third harmonics (states 10–15), so that the steering
+    /// answers the body's drift and not the kick itself: a moment that
+    /// follows the kick's own pitching does work on every kick.
+    fn notch_omegas(&self) -> [f64; 3] {
+        let w = 2.0 * std::f64::consts::PI * self.targets.params.kick_frequency_hz;
+        [w, 2.0 * w, 3.0 * w]
+    }
+
+    /// The notches' outputs in series, and the rates of their states (each
+    /// ṅ₁ = n₂, ṅ₂ = −ω² n₁ − (ω/Q) n₂ + input; output input − (ω/Q) n₂).
+    fn notches(&self, t_s: f64, y: &State) -> (f64, [f64; 6]) {
+        let q = self.steer.notch_q;
+        let mut rates = [0.0; 6];
+        if q <= 0.0 {
+            return (self.orientation(t_s, y), rates);
+        }
+        // Orientation less the depth's proportional term (the reference it
+        // sets), so both are notched.
+        let st = &self.steer;
+        let depth_err = -self.targets.params.depth_m - y[1];
+        let x = self.orientation(t_s, y)
+            - (st.k_depth_rad_m * depth_err).clamp(-st.depth_limit_rad, st.depth_limit_rad);
+        let mut input = x;
+        for (k, w) in self.notch_omegas().into_iter().enumerate() {
+            let (n1, n2) = (y[10 + 2 * k], y[11 + 2 * k]);
+            rates[2 * k] = n2;
+            rates[2 * k + 1] = -w * w * n1 - w / q * n2 + input;
+            input -= w / q * n2;
+        }
+        (input, rates)
+    }
+
     fn deriv(&self, t_s: f64, y: &State) -> State {
+        let (notched, n) = self.notches(t_s, y);
         let (q, qd, qdd) = self.coordinates(t_s, y);
         let e = self.mech.eval(
             &q,
@@ -1075,17 +1128,23 @@ impl Ctx<'_> {
             e.root_acc[0],
             e.root_acc[1],
             e.root_acc[2],
-            (self.orientation(t_s, y) - y[6]) / self.steer.filter_s,
+            (notched - y[6]) / self.steer.filter_s,
             (y[6] - y[7]) / self.steer.filter_s,
             depth_err,
             orientation_err,
+            n[0],
+            n[1],
+            n[2],
+            n[3],
+            n[4],
+            n[5],
         ]
     }
 
     fn rk4(&self, t: f64, y: &State, h: f64) -> State {
         let axpy = |a: &State, k: f64, b: &State| {
             let mut o = *a;
-            for i in 0..10 {
+            for i in 0..o.len() {
                 o[i] += k * b[i];
             }
             o
@@ -1095,7 +1154,7 @@ impl Ctx<'_> {
         let k3 = self.deriv(t + h / 2.0, &axpy(y, h / 2.0, &k2));
         let k4 = self.deriv(t + h, &axpy(y, h, &k3));
         let mut o = *y;
-        for i in 0..10 {
+        for i in 0..o.len() {
             o[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
         o
@@ -1119,7 +1178,25 @@ fn initial_state(
         reactive,
     );
     let phi = mech.orientation(q[2], &q[3..]);
-    [q[0], q[1], q[2], r[0], r[1], r[2], phi, phi, 0.0, 0.0]
+    let w = 2.0 * std::f64::consts::PI * params.kick_frequency_hz;
+    [
+        q[0],
+        q[1],
+        q[2],
+        r[0],
+        r[1],
+        r[2],
+        phi,
+        phi,
+        0.0,
+        0.0,
+        phi / (w * w),
+        0.0,
+        phi / (4.0 * w * w),
+        0.0,
+        phi / (9.0 * w * w),
+        0.0,
+    ]
 }
 
 /// The mean orientation the steering holds: the measure's mean over one
