@@ -83,6 +83,12 @@ pub struct SimFaults {
     /// Mean tow force for an over-speed run, newtons.
     #[arg(long, default_value_t = 0.0)]
     pub tow_force: f64,
+    /// The virtual swimmer: `prescribed` (joint angles, heave and speed as
+    /// harmonics) or `forward` (the joint angles drive a forward simulation
+    /// in water; dynamically consistent, see docs/validation.md). The tow
+    /// line, the camera and the IMUs all film the same swimmer.
+    #[arg(long, default_value = "prescribed")]
+    pub dynamics: String,
 }
 
 #[derive(Args, Debug)]
@@ -393,8 +399,16 @@ pub fn sim_config(technique: Technique, seed: u64, f: &SimFaults) -> Result<DaqS
             return Err(format!("{name} must be between 0 and 1, got {p}"));
         }
     }
+    let dynamics = match f.dynamics.as_str() {
+        "prescribed" => crate::sim::swimmer::Dynamics::Prescribed,
+        "forward" => crate::sim::swimmer::Dynamics::Forward,
+        o => return Err(format!("--dynamics {o}: prescribed or forward")),
+    };
     Ok(DaqSimConfig {
-        swimmer: SwimmerParams::preset(technique, seed),
+        swimmer: SwimmerParams {
+            dynamics,
+            ..SwimmerParams::preset(technique, seed)
+        },
         clock_offset_s: f.clock_offset,
         drift_ppm: f.drift_ppm,
         corrupt_byte_rate: f.corrupt_rate,
@@ -445,6 +459,7 @@ fn demo(root: PathBuf, duration: f64) -> Result<(), String> {
             clock_offset: 3.7,
             drift_ppm: 40.0,
             tow_force: 0.0,
+            dynamics: "prescribed".into(),
         },
     };
     let dir = record(&args)?;
@@ -545,8 +560,10 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
         &dir,
         &a.imus,
         a.simulate && a.sim_imus,
-        a.seed,
-        a.technique,
+        &sim.as_ref().map_or_else(
+            || SwimmerParams::preset(a.technique, a.seed),
+            |s| s.config.swimmer.clone(),
+        ),
         a.duration,
     );
 

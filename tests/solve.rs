@@ -495,6 +495,48 @@ fn solve_a_recorded_run_with_blur() {
     assert!(r.extra["tracking"]["mean_confidence"].as_f64().unwrap() > 0.8);
 }
 
+/// The forward-simulated swimmer recorded through the whole rig
+/// (`--dynamics forward`: tow line, camera and IMUs all see it) and solved
+/// from its blurred video: its motion is the outcome of its loads, so the
+/// root residual force is a few per cent of body weight (tracking noise)
+/// instead of the prescribed swimmer's five body weights, the muscles stay
+/// within their strength, and the muscle figures are shown — marked
+/// questionable by the one load the solver is not given, the swimmer's
+/// trim moment (`sim::forward::Steering`), as the root's residual moment.
+#[test]
+fn a_recorded_forward_swimmer_is_consistent() {
+    let _turn = RECORDING.lock().unwrap_or_else(|e| e.into_inner());
+    let d = common::scratch("solve-forward");
+    let run = common::record(
+        &d.join("2026-12-18_forward"),
+        &["--duration", "6", "--blur", "--dynamics", "forward"],
+    );
+    let (stdout, _) = common::ok(&["solve", run.to_str().unwrap()]);
+    println!("{stdout}");
+    let r = results(&run);
+    let f = r.kick_frequency_hz.unwrap();
+    assert!((f / 2.75 - 1.0).abs() < 0.01, "{f}");
+    assert_eq!(
+        r.quality.thrust_verdict,
+        Verdict::Valid,
+        "{:?}",
+        r.quality.reasons
+    );
+    let force = r.quality.check("root_residual_force").unwrap();
+    println!("{force:?}");
+    assert!(force.figure.unwrap() < 0.25, "{force:?}");
+    let moment = r.quality.check("root_residual_moment").unwrap();
+    println!("{moment:?}");
+    assert_ne!(moment.outcome, Verdict::Invalid, "{moment:?}");
+    let activity = r.quality.check("activity_above_one_share").unwrap();
+    assert_eq!(activity.outcome, Verdict::Valid, "{activity:?}");
+    assert_ne!(r.verdict(), Verdict::Invalid, "{:?}", r.quality.reasons);
+    assert_ne!(
+        r.show(poolside::model::results::Figure::MuscleWork).text,
+        poolside::model::results::NOT_SHOWN
+    );
+}
+
 /// A recorded run (sharp video) solved by default, then re-solved with
 /// twice the muscle strength under a label: both results kept, both in the
 /// database; the recruitment problems written out check by plain

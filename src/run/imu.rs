@@ -556,8 +556,7 @@ pub fn start_for_record(
     run_dir: &Path,
     imus: &[String],
     simulate: bool,
-    seed: u64,
-    technique: crate::sim::swimmer::Technique,
+    swimmer: &crate::sim::swimmer::SwimmerParams,
     duration_s: f64,
 ) -> (
     Option<ImuRecorder>,
@@ -583,8 +582,8 @@ pub fn start_for_record(
             lie_s: (duration_s / 6.0).min(5.0),
             ..CalibrationPosture::default()
         };
-        let swimmer = crate::sim::swimmer::SwimmerParams::preset(technique, seed);
-        match spawn_four(&swimmer, posture, seed, std::time::Instant::now()) {
+        // The same swimmer as the tow line's and the camera's.
+        match spawn_four(swimmer, posture, swimmer.seed, std::time::Instant::now()) {
             Ok(s) => sims = s,
             Err(e) => eprintln!("could not start the IMU simulators: {e}"),
         }

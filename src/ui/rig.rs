@@ -16,6 +16,7 @@ use crate::run::state::RunState;
 use crate::run::store::{CalibrationRef, RunMeta, SessionDir};
 use crate::sim::daq::DaqSimulator;
 use crate::sim::rng::Rng;
+use crate::sim::swimmer::SwimmerParams;
 use crate::sim::swimmer::Technique;
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded, unbounded};
 use std::path::PathBuf;
@@ -203,6 +204,7 @@ fn no_faults() -> SimFaults {
         clock_offset: 3.7,
         drift_ppm: 40.0,
         tow_force: 0.0,
+        dynamics: "prescribed".into(),
     }
 }
 
@@ -517,14 +519,17 @@ impl Worker {
             // Demo mode: four simulated Shimmer3s (shank, thigh, pelvis,
             // trunk) through the real readers, recorded with the run.
             if self.sim.is_some() {
-                let seed = self.sim.as_ref().map_or(1, |s| s.config.swimmer.seed);
+                // The same swimmer as the tow line's and the camera's.
+                let swimmer = self.sim.as_ref().map_or_else(
+                    || SwimmerParams::preset(Technique::T1, 1),
+                    |s| s.config.swimmer.clone(),
+                );
                 let (rec, sims) = crate::run::imu::start_for_record(
                     self.ctl.station.clock,
                     &dir,
                     &[],
                     true,
-                    seed,
-                    Technique::T1,
+                    &swimmer,
                     // Scales the calibration posture to stand 2 s, lie 1.3 s.
                     8.0,
                 );
