@@ -56,6 +56,19 @@ impl Biquad {
         }
     }
 
+    /// Second-order low-pass section of quality factor `q` with the analog
+    /// cutoff `k = tan(π fc/fs)` (bilinear transform); `q = 1/√2` is
+    /// [`Self::from_prewarped`].
+    pub fn from_prewarped_q(k: f64, q: f64) -> Self {
+        let k2 = k * k;
+        let norm = 1.0 / (1.0 + k / q + k2);
+        let b0 = k2 * norm;
+        Self {
+            b: [b0, 2.0 * b0, b0],
+            a: [1.0, 2.0 * (k2 - 1.0) * norm, (1.0 - k / q + k2) * norm],
+        }
+    }
+
     /// |H(e^{jω})| of one pass at `f_hz`.
     pub fn magnitude(&self, f_hz: f64, sample_rate_hz: f64) -> f64 {
         let w = 2.0 * PI * f_hz / sample_rate_hz;
@@ -125,9 +138,75 @@ pub fn lowpass_filtfilt(
     Ok(f.filtfilt(x, pad))
 }
 
+/// Zero-lag fourth-order Butterworth low-pass (two second-order sections,
+/// Q = 0.541 and 1.307, each run forward and back), its cutoff corrected so
+/// that the double pass has −3 dB exactly at `cutoff_hz`:
+/// `C = (√2 − 1)^(1/8)` for a fourth-order pass. Flatter below the cutoff
+/// and steeper above than the second-order filter: a kick's third harmonic
+/// at 0.75 of the cutoff keeps 95 % of its amplitude (second order: 77 %).
+pub fn lowpass4_filtfilt(
+    x: &[f64],
+    cutoff_hz: f64,
+    sample_rate_hz: f64,
+) -> Result<Vec<f64>, String> {
+    if !(cutoff_hz > 0.0
+        && sample_rate_hz > 0.0
+        && cutoff_hz.is_finite()
+        && sample_rate_hz.is_finite())
+    {
+        return Err(format!(
+            "bad filter: cutoff {cutoff_hz} Hz at {sample_rate_hz} Hz"
+        ));
+    }
+    if cutoff_hz >= 0.45 * sample_rate_hz {
+        return Err(format!(
+            "cutoff {cutoff_hz} Hz is too close to the Nyquist frequency of {sample_rate_hz} Hz sampling"
+        ));
+    }
+    let c = (SQRT_2 - 1.0).powf(0.125);
+    let k = (PI * cutoff_hz / sample_rate_hz).tan() / c;
+    let pad = ((2.0 * sample_rate_hz / cutoff_hz).ceil() as usize).max(6);
+    let mut y = x.to_vec();
+    for q in [
+        1.0 / (2.0 * (PI / 8.0).cos()),
+        1.0 / (2.0 * (3.0 * PI / 8.0).cos()),
+    ] {
+        y = Biquad::from_prewarped_q(k, q).filtfilt(&y, pad);
+    }
+    Ok(y)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fourth-order double pass: −3 dB at the cutoff, flat below it,
+    /// steep above (sinusoids through the filter, 50 Hz sampling).
+    #[test]
+    fn fourth_order_double_pass_minus_3db_at_the_cutoff() {
+        let fs = 50.0;
+        let gain = |f: f64| -> f64 {
+            let x: Vec<f64> = (0..2000)
+                .map(|i| (2.0 * PI * f * i as f64 / fs).sin())
+                .collect();
+            let y = lowpass4_filtfilt(&x, 8.0, fs).unwrap();
+            let (mut sx, mut sy) = (0.0, 0.0);
+            for i in 500..1500 {
+                sx += x[i] * x[i];
+                sy += y[i] * y[i];
+            }
+            (sy / sx).sqrt()
+        };
+        let g3 = gain(8.0);
+        println!(
+            "gain at the cutoff {g3:.4}, at 0.75 of it {:.4}, at 1.5× {:.4}",
+            gain(6.0),
+            gain(12.0)
+        );
+        assert!((g3 - 10f64.powf(-3.0 / 20.0)).abs() < 0.01, "{g3}");
+        assert!(gain(6.0) > 0.94);
+        assert!(gain(12.0) < 0.05);
+    }
 
     #[test]
     fn correction_factor_is_0_802() {

@@ -1010,6 +1010,10 @@ pub enum AngleFilter {
     Butterworth {
         cutoff_hz: f64,
     },
+    /// Zero-lag fourth-order Butterworth (`analysis::filter::lowpass4_filtfilt`).
+    Butterworth4 {
+        cutoff_hz: f64,
+    },
     /// Least-squares Fourier series of the kick frequency with `harmonics`
     /// terms (thesis §5.4 uses five).
     Fourier {
@@ -1029,29 +1033,40 @@ impl AngleFilter {
         match *self {
             AngleFilter::None => Ok(v.to_vec()),
             AngleFilter::Butterworth { cutoff_hz } => {
-                let n = t_s.len();
-                if n < 4 {
-                    return Err(KinematicsError::TooFewFrames { need: 4, got: n });
-                }
-                let dt = (t_s[n - 1] - t_s[0]) / (n - 1) as f64;
-                let worst = t_s
-                    .windows(2)
-                    .map(|w| ((w[1] - w[0]) - dt).abs())
-                    .fold(0.0, f64::max);
-                if worst > 0.25 * dt {
-                    return Err(KinematicsError::Filter(format!(
-                        "frame times are not uniform (a step differs from the mean {:.4} s by {:.4} s); use the Fourier fit",
-                        dt, worst
-                    )));
-                }
+                let dt = uniform_step(t_s)?;
                 lowpass_filtfilt(v, cutoff_hz, 1.0 / dt).map_err(KinematicsError::Filter)
             }
             AngleFilter::Fourier {
                 harmonics,
                 frequency_hz,
             } => fourier_fit(t_s, v, frequency_hz, harmonics),
+            AngleFilter::Butterworth4 { cutoff_hz } => {
+                let dt = uniform_step(t_s)?;
+                crate::analysis::filter::lowpass4_filtfilt(v, cutoff_hz, 1.0 / dt)
+                    .map_err(KinematicsError::Filter)
+            }
         }
     }
+}
+
+/// The frame step of near-uniform frame times (a digital filter needs them).
+fn uniform_step(t_s: &[f64]) -> Result<f64, KinematicsError> {
+    let n = t_s.len();
+    if n < 4 {
+        return Err(KinematicsError::TooFewFrames { need: 4, got: n });
+    }
+    let dt = (t_s[n - 1] - t_s[0]) / (n - 1) as f64;
+    let worst = t_s
+        .windows(2)
+        .map(|w| ((w[1] - w[0]) - dt).abs())
+        .fold(0.0, f64::max);
+    if worst > 0.25 * dt {
+        return Err(KinematicsError::Filter(format!(
+            "frame times are not uniform (a step differs from the mean {:.4} s by {:.4} s); use the Fourier fit",
+            dt, worst
+        )));
+    }
+    Ok(dt)
 }
 
 /// Least-squares fit of `mean + slope·t + Σ a_h cos(hωt) + b_h sin(hωt)`

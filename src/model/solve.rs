@@ -114,6 +114,11 @@ pub enum Smoothing {
     KickButterworth {
         cutoff_per_kick: f64,
     },
+    /// A fourth-order zero-lag Butterworth at `cutoff_per_kick` times the
+    /// kick frequency (`kick4[:R]`).
+    KickButterworth4 {
+        cutoff_per_kick: f64,
+    },
 }
 
 /// The default cutoff of [`Smoothing::KickButterworth`], in kick
@@ -130,11 +135,23 @@ impl Default for Smoothing {
 
 impl std::str::FromStr for Smoothing {
     type Err = String;
-    /// `none`, `butterworth[:HZ]`, `kick[:R]`, `fourier[:N]`.
+    /// `none`, `butterworth[:HZ]`, `kick[:R]`, `kick4[:R]`, `fourier[:N]`.
     fn from_str(s: &str) -> Result<Self, String> {
         let (kind, arg) = s.split_once(':').unwrap_or((s, ""));
         match kind {
             "none" => Ok(Smoothing::None),
+            "kick4" => {
+                let r: f64 = if arg.is_empty() {
+                    CUTOFF_PER_KICK
+                } else {
+                    arg.parse()
+                        .map_err(|_| format!("bad cutoff ratio '{arg}'"))?
+                };
+                if !(r.is_finite() && r > 0.0) {
+                    return Err(format!("cutoff ratio must be positive, got {arg}"));
+                }
+                Ok(Smoothing::KickButterworth4 { cutoff_per_kick: r })
+            }
             "kick" => {
                 let r: f64 = if arg.is_empty() {
                     CUTOFF_PER_KICK
@@ -162,7 +179,7 @@ impl std::str::FromStr for Smoothing {
                 },
             }),
             o => Err(format!(
-                "unknown filter '{o}' (none, butterworth[:HZ], kick[:R], fourier[:N])"
+                "unknown filter '{o}' (none, butterworth[:HZ], kick[:R], kick4[:R], fourier[:N])"
             )),
         }
     }
@@ -690,6 +707,15 @@ pub fn solve(input: &SolveInput) -> Result<SolveOutput, SolveError> {
     let filter = match st.smoothing {
         Smoothing::None => AngleFilter::None,
         Smoothing::Butterworth { cutoff_hz } => AngleFilter::Butterworth { cutoff_hz },
+        Smoothing::KickButterworth4 { cutoff_per_kick } => match f {
+            Some(frequency_hz) => AngleFilter::Butterworth4 {
+                cutoff_hz: cutoff_per_kick * frequency_hz,
+            },
+            None => {
+                notes.push("no kick frequency for a kick-relative cutoff: 6 Hz Butterworth".into());
+                AngleFilter::Butterworth { cutoff_hz: 6.0 }
+            }
+        },
         Smoothing::KickButterworth { cutoff_per_kick } => match f {
             Some(frequency_hz) => AngleFilter::Butterworth {
                 cutoff_hz: cutoff_per_kick * frequency_hz,
@@ -1620,6 +1646,26 @@ pub fn input_from_run_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn smoothing_specs_parse_and_bad_ones_are_refused() {
+        assert_eq!(
+            "kick".parse::<Smoothing>().unwrap(),
+            Smoothing::KickButterworth {
+                cutoff_per_kick: CUTOFF_PER_KICK
+            }
+        );
+        assert_eq!(
+            "kick4:3.5".parse::<Smoothing>().unwrap(),
+            Smoothing::KickButterworth4 {
+                cutoff_per_kick: 3.5
+            }
+        );
+        assert_eq!(Smoothing::default(), "kick:3".parse().unwrap());
+        for bad in ["kick:0", "kick:-1", "kick4:nan", "kick:x", "wiggle"] {
+            assert!(bad.parse::<Smoothing>().is_err(), "{bad}");
+        }
+    }
 
     /// Figures only: `cargo test --lib t1_thrust_figures -- --ignored --nocapture`.
     #[test]
