@@ -80,26 +80,8 @@ impl CubicSpline {
     }
 
     pub fn new(x: &[f64], y: &[f64], end: EndCondition) -> Result<Self, SplineError> {
-        if x.len() != y.len() {
-            return Err(SplineError::LengthMismatch {
-                x: x.len(),
-                y: y.len(),
-            });
-        }
+        check_knots(x, y, 2)?;
         let n = x.len();
-        if n < 2 {
-            return Err(SplineError::TooFewKnots(n));
-        }
-        if let Some(index) = x
-            .iter()
-            .zip(y)
-            .position(|(a, b)| !a.is_finite() || !b.is_finite())
-        {
-            return Err(SplineError::NonFinite { index });
-        }
-        if let Some(i) = x.windows(2).position(|w| w[1] <= w[0]) {
-            return Err(SplineError::NotIncreasing { index: i + 1 });
-        }
 
         let h: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).collect();
         let mut m = vec![0.0; n];
@@ -276,6 +258,31 @@ impl CubicSpline {
     pub fn integral(&self, a: f64, b: f64) -> f64 {
         self.integral_to(b) - self.integral_to(a)
     }
+}
+
+/// Knots an interpolating spline can go through: as many values as
+/// positions, at least `min`, all finite, positions strictly increasing.
+pub(crate) fn check_knots(x: &[f64], y: &[f64], min: usize) -> Result<(), SplineError> {
+    if x.len() != y.len() {
+        return Err(SplineError::LengthMismatch {
+            x: x.len(),
+            y: y.len(),
+        });
+    }
+    if x.len() < min {
+        return Err(SplineError::TooFewKnots(x.len()));
+    }
+    if let Some(index) = x
+        .iter()
+        .zip(y)
+        .position(|(a, b)| !a.is_finite() || !b.is_finite())
+    {
+        return Err(SplineError::NonFinite { index });
+    }
+    if let Some(i) = x.windows(2).position(|w| w[1] <= w[0]) {
+        return Err(SplineError::NotIncreasing { index: i + 1 });
+    }
+    Ok(())
 }
 
 /// Resamples the series `(x, y)` onto `new_x` with a natural cubic spline.

@@ -133,6 +133,22 @@ impl Default for Smoothing {
     }
 }
 
+/// The `R` of `kick[:R]` and `kick4[:R]`: a positive number, default
+/// [`CUTOFF_PER_KICK`].
+fn cutoff_ratio(arg: &str) -> Result<f64, String> {
+    if arg.is_empty() {
+        return Ok(CUTOFF_PER_KICK);
+    }
+    let r: f64 = arg
+        .parse()
+        .map_err(|_| format!("bad cutoff ratio '{arg}'"))?;
+    if r.is_finite() && r > 0.0 {
+        Ok(r)
+    } else {
+        Err(format!("cutoff ratio must be positive, got {arg}"))
+    }
+}
+
 impl std::str::FromStr for Smoothing {
     type Err = String;
     /// `none`, `butterworth[:HZ]`, `kick[:R]`, `kick4[:R]`, `fourier[:N]`.
@@ -140,30 +156,12 @@ impl std::str::FromStr for Smoothing {
         let (kind, arg) = s.split_once(':').unwrap_or((s, ""));
         match kind {
             "none" => Ok(Smoothing::None),
-            "kick4" => {
-                let r: f64 = if arg.is_empty() {
-                    CUTOFF_PER_KICK
-                } else {
-                    arg.parse()
-                        .map_err(|_| format!("bad cutoff ratio '{arg}'"))?
-                };
-                if !(r.is_finite() && r > 0.0) {
-                    return Err(format!("cutoff ratio must be positive, got {arg}"));
-                }
-                Ok(Smoothing::KickButterworth4 { cutoff_per_kick: r })
-            }
-            "kick" => {
-                let r: f64 = if arg.is_empty() {
-                    CUTOFF_PER_KICK
-                } else {
-                    arg.parse()
-                        .map_err(|_| format!("bad cutoff ratio '{arg}'"))?
-                };
-                if !(r.is_finite() && r > 0.0) {
-                    return Err(format!("cutoff ratio must be positive, got {arg}"));
-                }
-                Ok(Smoothing::KickButterworth { cutoff_per_kick: r })
-            }
+            "kick4" => Ok(Smoothing::KickButterworth4 {
+                cutoff_per_kick: cutoff_ratio(arg)?,
+            }),
+            "kick" => Ok(Smoothing::KickButterworth {
+                cutoff_per_kick: cutoff_ratio(arg)?,
+            }),
             "butterworth" => Ok(Smoothing::Butterworth {
                 cutoff_hz: if arg.is_empty() {
                     6.0
@@ -707,19 +705,16 @@ pub fn solve(input: &SolveInput) -> Result<SolveOutput, SolveError> {
     let filter = match st.smoothing {
         Smoothing::None => AngleFilter::None,
         Smoothing::Butterworth { cutoff_hz } => AngleFilter::Butterworth { cutoff_hz },
-        Smoothing::KickButterworth4 { cutoff_per_kick } => match f {
-            Some(frequency_hz) => AngleFilter::Butterworth4 {
-                cutoff_hz: cutoff_per_kick * frequency_hz,
-            },
-            None => {
-                notes.push("no kick frequency for a kick-relative cutoff: 6 Hz Butterworth".into());
-                AngleFilter::Butterworth { cutoff_hz: 6.0 }
+        Smoothing::KickButterworth { cutoff_per_kick }
+        | Smoothing::KickButterworth4 { cutoff_per_kick } => match f {
+            Some(frequency_hz) => {
+                let cutoff_hz = cutoff_per_kick * frequency_hz;
+                if matches!(st.smoothing, Smoothing::KickButterworth4 { .. }) {
+                    AngleFilter::Butterworth4 { cutoff_hz }
+                } else {
+                    AngleFilter::Butterworth { cutoff_hz }
+                }
             }
-        },
-        Smoothing::KickButterworth { cutoff_per_kick } => match f {
-            Some(frequency_hz) => AngleFilter::Butterworth {
-                cutoff_hz: cutoff_per_kick * frequency_hz,
-            },
             None => {
                 notes.push("no kick frequency for a kick-relative cutoff: 6 Hz Butterworth".into());
                 AngleFilter::Butterworth { cutoff_hz: 6.0 }
