@@ -552,7 +552,10 @@ pub fn solve(input: &SolveInput) -> Result<SolveOutput, SolveError> {
     // kicks of the stretches as they are.
     let mut metres = metres;
     let mut durations: Vec<f64> = Vec::new();
-    for r in &stretches {
+    // Only a run with long gaps needs the period (the stretch loop below
+    // does this work again for the run as solved).
+    let has_long_gaps = !metres.long_gaps(max_gap).is_empty();
+    for r in stretches.iter().filter(|_| has_long_gaps) {
         let mut k = metres.slice(r.clone());
         if k.fill_gaps(max_gap, input.body.elbow_ratio).is_err() {
             continue;
@@ -568,7 +571,7 @@ pub fn solve(input: &SolveInput) -> Result<SolveOutput, SolveError> {
                 .map(|k| k.end_s - k.start_s),
         );
     }
-    if durations.len() >= 2 && !metres.long_gaps(max_gap).is_empty() {
+    if durations.len() >= 2 {
         let period_s = super::kinematics::median(&mut durations).unwrap_or(f64::NAN);
         let bridged = metres.bridge_periodic(period_s, max_gap);
         if !bridged.is_empty() {
