@@ -225,6 +225,28 @@ pub enum SimDevice {
 
 #[derive(Subcommand, Debug)]
 pub enum BenchWhich {
+    /// The station left running: DAQ 1 kHz, camera, four IMUs, a run every
+    /// minute; memory, open files and threads after each run (a leak shows
+    /// as growth; the pass mark is below 10 %).
+    Soak {
+        /// Total wall time, minutes (4 hours by default).
+        #[arg(long, default_value_t = 240.0, value_parser = crate::cli_values::soak_minutes)]
+        minutes: f64,
+        /// One run starts every this many seconds.
+        #[arg(long, default_value_t = 60.0, value_parser = crate::cli_values::duration_s)]
+        run_every_s: f64,
+        /// Each run records this long.
+        #[arg(long, default_value_t = 50.0, value_parser = crate::cli_values::duration_s)]
+        run_s: f64,
+        #[arg(long, default_value_t = 50.0, value_parser = crate::cli_values::fps)]
+        fps: f64,
+        /// Without the four simulated IMUs.
+        #[arg(long)]
+        no_imus: bool,
+        /// Session folder (default: a temporary one, removed after).
+        #[arg(long)]
+        session: Option<PathBuf>,
+    },
     /// Four simulated Shimmer3 IMUs through the real readers and recorder.
     Imu {
         #[arg(long, default_value_t = 120.0, value_parser = crate::cli_values::duration_s)]
@@ -335,6 +357,25 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Sim {
             device: SimDevice::Shimmer(a),
         }) => crate::sim::shimmer::run_cli(&a),
+        Some(Command::Bench {
+            which:
+                BenchWhich::Soak {
+                    minutes,
+                    run_every_s,
+                    run_s,
+                    fps,
+                    no_imus,
+                    session,
+                },
+        }) => crate::bench_soak::run(&crate::bench_soak::SoakSettings {
+            total_s: minutes * 60.0,
+            run_every_s,
+            run_s,
+            fps,
+            imus: !no_imus,
+            session,
+            ..Default::default()
+        }),
         Some(Command::Bench {
             which: BenchWhich::Imu { seconds, rate },
         }) => crate::bench::imu(seconds, rate),

@@ -35,6 +35,11 @@ pub fn duration_s(s: &str) -> Result<f64, String> {
     positive_up_to(s, 86_400.0, " s")
 }
 
+/// A soak's length: above 0, at most a day, minutes.
+pub fn soak_minutes(s: &str) -> Result<f64, String> {
+    positive_up_to(s, 1440.0, " min")
+}
+
 /// A quiet period before a run (zero levels): 0–60 s.
 pub fn settle_s(s: &str) -> Result<f64, String> {
     within(s, 0.0, 60.0, " s")

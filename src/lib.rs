@@ -13,6 +13,7 @@
 pub mod acquisition;
 pub mod analysis;
 pub mod bench;
+pub mod bench_soak;
 pub mod bench_validity;
 pub mod cli;
 pub mod cli_solve;

@@ -485,3 +485,41 @@ fn solver_recovers_the_truth_from_tracked_video() {
         assert!(r.residual_rms_over_bw <= 0.02, "{tech}: residual");
     }
 }
+
+/// The demo rig runs the forward swimmer for hours in real time: only the
+/// last `history_s` of its trajectory is held (the 4-hour soak grew by
+/// 1.4 MB/s before), and what is held is the same trajectory, to the bit,
+/// as a swimmer that keeps everything (the same steps in the same order).
+#[test]
+fn the_forward_swimmer_holds_a_bounded_history_of_the_same_trajectory() {
+    use poolside::sim::forward::{ForwardError, ForwardSettings};
+    let params = SwimmerParams {
+        dynamics: Dynamics::Forward,
+        ..SwimmerParams::preset(Technique::T1, 1)
+    };
+    let cd = truth(&swimmer(Technique::T1)).drag_cd;
+    let with = |history_s: f64| {
+        ForwardSwimmer::new(
+            &params,
+            ForwardSettings {
+                drag_cd: Some(cd),
+                history_s,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    };
+    let (short, long) = (with(2.0), with(1e6));
+    let a = short.samples(5.0, 6.0).unwrap();
+    let b = long.samples(5.0, 6.0).unwrap();
+    assert_eq!(a, b, "the bounded history changes the trajectory");
+    let held = short.samples_so_far();
+    assert!(held.len() <= 2002, "{} samples held", held.len());
+    assert!(matches!(
+        short.samples(0.0, 1.0),
+        Err(ForwardError::Evicted { .. })
+    ));
+    // The pool frame's origin survives the start's eviction.
+    assert_eq!(short.pose(5.5), long.pose(5.5));
+    assert_eq!(short.origin_x_m(), long.origin_x_m());
+}

@@ -60,6 +60,14 @@ pub enum ForwardError {
     Diverged { t_s: f64 },
     #[error("drag calibration did not converge: mean speed {speed_m_s:.3} m/s for C_D {cd:.4}")]
     Calibration { cd: f64, speed_m_s: f64 },
+    #[error(
+        "the truth before t = {held_from_s:.3} s is no longer held (the last {history_s:.0} s are kept); asked from {asked_s:.3} s"
+    )]
+    Evicted {
+        asked_s: f64,
+        held_from_s: f64,
+        history_s: f64,
+    },
 }
 
 /// Integration and control settings, SI units.
@@ -78,6 +86,10 @@ pub struct ForwardSettings {
     /// Lighthill's reactive loads on (off: the body in a vacuum with drag,
     /// a check of the mechanics).
     pub reactive: bool,
+    /// Stored trajectory kept behind the newest sample, seconds. The demo
+    /// rig runs for hours in real time (≈ 0.6 kB a step, 0.6 MB a second):
+    /// readers ask for now, the tests' truth for runs of under a minute.
+    pub history_s: f64,
 }
 
 impl Default for ForwardSettings {
@@ -89,6 +101,7 @@ impl Default for ForwardSettings {
             steering: true,
             steer: Steering::default(),
             reactive: true,
+            history_s: 120.0,
         }
     }
 }
@@ -764,7 +777,10 @@ pub struct TruthSample {
 struct Run {
     t_s: f64,
     y: State,
-    samples: Vec<TruthSample>,
+    /// The newest `history_s` of the trajectory; `samples[0]` is step
+    /// `first_step` (time `−settle_s + first_step·h`).
+    samples: std::collections::VecDeque<TruthSample>,
+    first_step: usize,
 }
 
 /// The forward-simulated swimmer: a trajectory from `−settle_s`, extended in
@@ -777,6 +793,9 @@ pub struct ForwardSwimmer {
     pub drag_cd: f64,
     targets: VirtualSwimmer,
     pitch_ref: f64,
+    /// The hip's x at t = 0: the pool frame's origin (kept apart from the
+    /// trajectory, whose start is dropped after `history_s`).
+    x0_m: f64,
     run: Mutex<Run>,
 }
 
@@ -806,19 +825,22 @@ impl ForwardSwimmer {
             settings.reactive,
         );
         let pitch_ref = pitch_reference(&mech, &targets);
-        let fs = Self {
+        let mut fs = Self {
             mech,
             drag_cd,
             pitch_ref,
             targets,
+            x0_m: 0.0,
             run: Mutex::new(Run {
                 t_s: -settings.settle_s,
                 y,
-                samples: Vec::new(),
+                samples: std::collections::VecDeque::new(),
+                first_step: 0,
             }),
             settings,
         };
         fs.ensure(0.0)?;
+        fs.x0_m = fs.hip_m(0.0)[0];
         Ok(fs)
     }
 
@@ -848,15 +870,21 @@ impl ForwardSwimmer {
             // a millisecond or two per chunk rather than tens once a second.
             let n = ((0.02 / h).round() as usize).max(1);
             for _ in 0..n {
-                let t = -self.settings.settle_s + run.samples.len() as f64 * h;
+                let step = run.first_step + run.samples.len();
+                let t = -self.settings.settle_s + step as f64 * h;
                 let y = run.y;
                 let sample = self.sample(&ctx, t, &y);
                 if !sample.q.iter().all(|v| v.is_finite()) || sample.q[1].abs() > 50.0 {
                     return Err(ForwardError::Diverged { t_s: t });
                 }
-                run.samples.push(sample);
+                run.samples.push_back(sample);
                 run.y = ctx.rk4(t, &y, h);
                 run.t_s = t + h;
+            }
+            let keep = ((self.settings.history_s / h).ceil() as usize).max(2);
+            while run.samples.len() > keep {
+                run.samples.pop_front();
+                run.first_step += 1;
             }
         }
         Ok(())
@@ -913,19 +941,30 @@ impl ForwardSwimmer {
         }
     }
 
-    /// Every sample stored so far (what a diverged run reached).
+    /// Every sample held (what a diverged run reached, within `history_s`).
     pub fn samples_so_far(&self) -> Vec<TruthSample> {
         self.run
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .samples
-            .clone()
+            .iter()
+            .cloned()
+            .collect()
     }
 
-    /// The stored samples over `[a, b]` (extending the run if needed).
+    /// The stored samples over `[a, b]` (extending the run if needed); an
+    /// error if `a` is older than the history kept.
     pub fn samples(&self, a_s: f64, b_s: f64) -> Result<Vec<TruthSample>, ForwardError> {
         self.ensure(b_s)?;
         let run = self.run.lock().unwrap_or_else(|e| e.into_inner());
+        let held_from_s = run.samples.front().map_or(f64::INFINITY, |s| s.t_s);
+        if a_s < held_from_s - 1e-9 && a_s >= -self.settings.settle_s && run.first_step > 0 {
+            return Err(ForwardError::Evicted {
+                asked_s: a_s,
+                held_from_s,
+                history_s: self.settings.history_s,
+            });
+        }
         Ok(run
             .samples
             .iter()
@@ -943,7 +982,7 @@ impl ForwardSwimmer {
         if self.ensure(t).is_err() {
             // A diverged run has no later truth: hold the last sample.
             let run = self.run.lock().unwrap_or_else(|e| e.into_inner());
-            let s = run.samples.last().expect("a run has samples");
+            let s = run.samples.back().expect("a run has samples");
             return (
                 [s.q[0], s.q[1], s.q[2]],
                 [s.qd[0], s.qd[1], s.qd[2]],
@@ -951,7 +990,11 @@ impl ForwardSwimmer {
             );
         }
         let run = self.run.lock().unwrap_or_else(|e| e.into_inner());
-        let k = (((t - t0) / h).floor() as usize).min(run.samples.len() - 2);
+        // Older than the history kept: the oldest pair held (only a reader
+        // far behind real time asks, and it gets a still, not a panic).
+        let k = (((t - t0) / h).floor() as usize)
+            .saturating_sub(run.first_step)
+            .min(run.samples.len() - 2);
         let (a, b) = (&run.samples[k], &run.samples[k + 1]);
         let s = ((t - a.t_s) / h).clamp(0.0, 1.0);
         let (h00, h10, h01, h11) = (
@@ -986,6 +1029,11 @@ impl ForwardSwimmer {
         j
     }
 
+    /// The hip's x at t = 0, the pool frame's origin, m.
+    pub fn origin_x_m(&self) -> f64 {
+        self.x0_m
+    }
+
     /// The hip (root origin) position, m.
     pub fn hip_m(&self, t_s: f64) -> [f64; 2] {
         let (p, _, _) = self.root_at(t_s);
@@ -1004,8 +1052,7 @@ impl ForwardSwimmer {
     pub fn pose(&self, t_s: f64) -> Pose {
         let j = self.joint_angles(t_s);
         let hip = self.hip_m(t_s);
-        let x0 = self.hip_m(0.0)[0];
-        self.targets.pose_from(&j, [hip[0] - x0, hip[1]])
+        self.targets.pose_from(&j, [hip[0] - self.x0_m, hip[1]])
     }
 }
 

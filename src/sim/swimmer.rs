@@ -769,7 +769,7 @@ impl VirtualSwimmer {
     /// [`velocity_m_s`](Self::velocity_m_s).
     pub fn distance_m(&self, t_s: f64) -> f64 {
         if let Some(f) = &self.forward {
-            return f.hip_m(t_s)[0] - f.hip_m(0.0)[0];
+            return f.hip_m(t_s)[0] - f.origin_x_m();
         }
         let p = &self.params;
         let w = self.omega();
