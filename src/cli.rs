@@ -683,6 +683,9 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
             fmt_opt(m.summary.mean_velocity_m_s, 3),
             fmt_opt(m.summary.distance_m, 3)
         );
+        for w in &m.warnings {
+            eprintln!("warning: {}", terminal_safe(w));
+        }
     }
     drop(ctl);
     drop(sim);
@@ -806,7 +809,22 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
         OpenState::Recovered => "recovered (the recording was cut short)".into(),
         OpenState::Recording => "still recording (another poolside holds it)".into(),
     };
-    say!("  status        {status}");
+    // Files deleted, emptied or cut after the run was closed.
+    let damage = match state {
+        OpenState::Recording => Vec::new(),
+        _ => crate::run::verify::check_run_files(dir, &meta),
+    };
+    if damage.is_empty() {
+        say!("  status        {status}");
+    } else {
+        say!(
+            "  status        {status}, but DAMAGED: {} problems with its files",
+            damage.len()
+        );
+    }
+    for d in &damage {
+        say!("  DAMAGED       {d}");
+    }
     if let Some(c) = &meta.cut {
         say!("  cut           at {:.2} s: {}", c.at_s, c.reason);
     }
@@ -857,13 +875,19 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
                 max_gap * 1e3
             );
         }
-        say!(
-            "  frames        {} good, {} missing (corrupt or lost), {} lost in outages, {} duplicate",
-            r.frames,
-            r.missing_frames,
-            r.missing_in_outages,
-            r.duplicate_frames
-        );
+        if meta.recovery.is_some() && r.frames == 0 {
+            say!(
+                "  frames        the reader's counts were lost with the recorder (recovered: the samples above are what daq.csv holds)"
+            );
+        } else {
+            say!(
+                "  frames        {} good, {} missing (corrupt or lost), {} lost in outages, {} duplicate",
+                r.frames,
+                r.missing_frames,
+                r.missing_in_outages,
+                r.duplicate_frames
+            );
+        }
         say!(
             "  line errors   {} CRC errors, {} bad headers, {} bytes discarded, {} bad messages",
             r.crc_errors,
@@ -950,6 +974,39 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
                 ""
             }
         );
+        if !r.damaged_lines.is_empty() {
+            say!(
+                "  damaged       {} lines of daq.csv ({} bytes) skipped; first {}",
+                r.damaged_lines.count,
+                r.damaged_lines.bytes,
+                r.damaged_lines.first.join("; ")
+            );
+        }
+        if let Some(v) = &meta.video {
+            say!(
+                "  video         {} whole frames in {}, {} rows in {}{}{}",
+                v.frames_in_file,
+                v.file,
+                v.frames_listed,
+                v.frames_file,
+                if v.index_written {
+                    format!(
+                        "; index written into the file, {} bytes of a half-written frame removed",
+                        v.cut_bytes
+                    )
+                } else {
+                    String::new()
+                },
+                if v.list_damaged.is_empty() {
+                    String::new()
+                } else {
+                    format!("; {} damaged rows skipped", v.list_damaged.count)
+                }
+            );
+        }
+        if let Some(i) = &r.imu {
+            say!("  IMUs          {i}");
+        }
     }
     for w in &meta.warnings {
         say!("warning  {w}");
@@ -958,7 +1015,14 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
         say!("{line}");
     }
     print!("{}", terminal_safe(&out));
-    Ok(())
+    if damage.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "the run's files are damaged ({} problems, listed above)",
+            damage.len()
+        ))
+    }
 }
 
 /// `text` with every control character but the newline shown as an escape

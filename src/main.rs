@@ -10,7 +10,8 @@ fn main() -> ExitCode {
     match poolside::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
-            eprintln!("poolside: {message}");
+            // A message may quote a damaged file: it must not drive the terminal.
+            eprintln!("poolside: {}", poolside::cli::terminal_safe(&message));
             ExitCode::FAILURE
         }
     }

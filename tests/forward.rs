@@ -486,10 +486,10 @@ fn solver_recovers_the_truth_from_tracked_video() {
     }
 }
 
-/// The demo rig runs the forward swimmer for hours in real time: only the
-/// last `history_s` of its trajectory is held (the 4-hour soak grew by
-/// 1.4 MB/s before), and what is held is the same trajectory, to the bit,
-/// as a swimmer that keeps everything (the same steps in the same order).
+/// The demo rig runs the forward swimmer for hours in real time: the full
+/// truth is kept for its first `truth_kept_s`, the root's path for a head
+/// and a tail (the 4-hour soak grew by 1.4 MB/s before). What is kept is
+/// the same trajectory, to the bit, as a swimmer that keeps everything.
 #[test]
 fn the_forward_swimmer_holds_a_bounded_history_of_the_same_trajectory() {
     use poolside::sim::forward::{ForwardError, ForwardSettings};
@@ -498,28 +498,37 @@ fn the_forward_swimmer_holds_a_bounded_history_of_the_same_trajectory() {
         ..SwimmerParams::preset(Technique::T1, 1)
     };
     let cd = truth(&swimmer(Technique::T1)).drag_cd;
-    let with = |history_s: f64| {
+    let with = |kept_s: f64, head_s: f64, tail_s: f64| {
         ForwardSwimmer::new(
             &params,
             ForwardSettings {
                 drag_cd: Some(cd),
-                history_s,
+                truth_kept_s: kept_s,
+                root_head_s: head_s,
+                root_tail_s: tail_s,
                 ..Default::default()
             },
         )
         .unwrap()
     };
-    let (short, long) = (with(2.0), with(1e6));
-    let a = short.samples(5.0, 6.0).unwrap();
-    let b = long.samples(5.0, 6.0).unwrap();
-    assert_eq!(a, b, "the bounded history changes the trajectory");
-    let held = short.samples_so_far();
-    assert!(held.len() <= 2002, "{} samples held", held.len());
+    // Settling starts at -8 s: full truth to -5 s, root to -4 s and the
+    // last 2 s.
+    let short = with(3.0, 4.0, 2.0);
+    let long = with(1e6, 1e6, 1e6);
+    assert_eq!(
+        short.samples(-6.0, -5.5).unwrap(),
+        long.samples(-6.0, -5.5).unwrap()
+    );
     assert!(matches!(
         short.samples(0.0, 1.0),
-        Err(ForwardError::Evicted { .. })
+        Err(ForwardError::NotKept { .. })
     ));
-    // The pool frame's origin survives the start's eviction.
-    assert_eq!(short.pose(5.5), long.pose(5.5));
+    // The tail (now) and the head (a replay from the start) agree with
+    // the whole trajectory; the pool frame's origin survives.
+    for t in [9.3, 9.9, -6.2, -4.5] {
+        assert_eq!(short.pose(t), long.pose(t), "t = {t}");
+        assert_eq!(short.hip_velocity_m_s(t), long.hip_velocity_m_s(t));
+    }
     assert_eq!(short.origin_x_m(), long.origin_x_m());
+    assert!(short.samples_so_far().len() <= 3001);
 }

@@ -1566,7 +1566,7 @@ pub fn input_from_run_with(
     o: &RunOverrides,
     progress: &(dyn Fn(usize, usize) -> bool + Sync),
 ) -> Result<SolveInput, SolveError> {
-    use crate::run::store::{RunMeta, Signals, read_video_frames};
+    use crate::run::store::{RunMeta, Signals, read_frame_list};
     use crate::video::avi::AviReader;
     use crate::video::tracking::{TrackerSettings, detect, track_with_times};
     let err = |m: String| SolveError::Input(m);
@@ -1604,8 +1604,15 @@ pub fn input_from_run_with(
     } else {
         video.file.clone()
     };
-    let frame_rows =
-        read_video_frames(&dir.join(&frames_file), true).map_err(|e| err(e.to_string()))?;
+    let list = read_frame_list(&dir.join(&frames_file)).map_err(|e| err(e.to_string()))?;
+    if list.damaged.count > video.list_damaged.count {
+        return Err(err(format!(
+            "{frames_file} has {} damaged rows (first {}): the frame times cannot be trusted; `poolside inspect` reports the damage",
+            list.damaged.count,
+            list.damaged.first.join("; ")
+        )));
+    }
+    let frame_rows = list.rows;
     let signals = Signals::read(&dir.join(crate::run::store::SIGNALS_FILE))
         .map_err(|e| err(e.to_string()))?;
     if signals.t_s.len() < 2 {
@@ -1632,8 +1639,29 @@ pub fn input_from_run_with(
     };
     let video_path = dir.join(&video_file);
     let reader = AviReader::open(&video_path).map_err(|e| err(e.to_string()))?;
-    let n = reader.frame_count().min(frame_rows.len());
+    let (in_file, listed) = (reader.frame_count() as u64, frame_rows.len() as u64);
     drop(reader);
+    // The counts the run was closed (or recovered) with; a run from before
+    // they were kept must have one frame per row.
+    let matches = if video.frames_in_file > 0 || video.frames_listed > 0 {
+        (in_file, listed) == (video.frames_in_file, video.frames_listed)
+    } else {
+        in_file == listed && in_file == video.frames
+    };
+    if !matches {
+        return Err(err(format!(
+            "{video_file} holds {in_file} frames and {frames_file} lists {listed}, but the run was closed with {} and {}: the files were changed or damaged since; `poolside inspect` reports the damage",
+            video.frames_in_file.max(video.frames),
+            video.frames_listed.max(video.frames)
+        )));
+    }
+    if in_file != listed {
+        notes.push(format!(
+            "{video_file} holds {in_file} frames and {frames_file} lists {listed} (a recovered run): the first {} are used",
+            in_file.min(listed)
+        ));
+    }
+    let n = in_file.min(listed) as usize;
     let (v0, v1) = (signals.t_s[0], signals.t_s[signals.t_s.len() - 1]);
     let tracker = o.tracker.clone().unwrap_or_else(|| TrackerSettings {
         elbow_ratio: o

@@ -163,6 +163,25 @@ impl RunController {
                 reel_circumference_m: self.station.units().reel_circumference_m,
                 ..Default::default()
             }),
+            // Written now so that a crash keeps what only the camera knew
+            // (source, format, the latency calibration).
+            video: self
+                .station
+                .live
+                .lock()
+                .ok()
+                .and_then(|l| l.camera.clone())
+                .map(|c| super::store::VideoInfo {
+                    file: crate::recorder::VIDEO_FILE.into(),
+                    frames_file: crate::recorder::VIDEO_FRAMES_FILE.into(),
+                    width: c.width,
+                    height: c.height,
+                    fps_nominal: c.fps,
+                    source: c.source,
+                    format: c.format,
+                    latency_calibration_ms: c.latency_calibration_ms,
+                    ..Default::default()
+                }),
             ..Default::default()
         };
         meta.save(&dir)?;
@@ -376,11 +395,22 @@ pub fn finish_run(dir: &Path, meta: &mut RunMeta, recovering: bool) -> Result<Si
     }
     check_video(dir, meta, &sig, recovering);
     if recovering {
+        if !table.damaged.is_empty() {
+            meta.warnings.push(format!(
+                "daq.csv: {} damaged lines ({} bytes) skipped, the {} good samples kept; first {}",
+                table.damaged.count,
+                table.damaged.bytes,
+                table.len(),
+                table.damaged.first.join("; ")
+            ));
+        }
         meta.recovery = Some(Recovery {
             recovered_at: chrono::Utc::now().to_rfc3339(),
             samples: table.len() as u64,
             last_t_s: t.last().copied(),
             dropped_partial_line: table.dropped_partial_line,
+            damaged_lines: table.damaged.clone(),
+            imu: None,
         });
         if let (Some(last), true) = (t.last(), meta.stopped_s.is_none()) {
             meta.stopped_s = Some(*last);
@@ -408,13 +438,38 @@ fn check_video(dir: &Path, meta: &mut RunMeta, sig: &Signals, recovering: bool) 
         frames_file: VIDEO_FRAMES_FILE.into(),
         ..Default::default()
     });
-    let frames = match super::store::read_video_frames(&dir.join(VIDEO_FRAMES_FILE), recovering) {
-        Ok(f) => f,
+    // A recovery keeps every good row; a finished run's list must be whole.
+    let frames = match super::store::read_frame_list(&dir.join(VIDEO_FRAMES_FILE)) {
+        Ok(l) if recovering || (l.damaged.is_empty() && !l.dropped_partial_line) => {
+            info.frames_listed = l.rows.len() as u64;
+            info.list_damaged = l.damaged;
+            l.rows
+        }
+        Ok(l) => {
+            meta.sync.reason = format!(
+                "sync not verified: {VIDEO_FRAMES_FILE} has {} damaged rows",
+                l.damaged.count + u64::from(l.dropped_partial_line)
+            );
+            return;
+        }
         Err(e) => {
             meta.sync.reason = format!("sync not verified: {e}");
             return;
         }
     };
+    if recovering {
+        // Players need the index a crash never wrote: write it now (a
+        // read-only folder keeps the scan in memory, as the reader does).
+        match crate::video::avi::repair_index(&avi_path) {
+            Ok(fix) => {
+                info.index_written = fix.written;
+                info.cut_bytes = fix.cut_bytes;
+            }
+            Err(e) => meta
+                .warnings
+                .push(format!("{VIDEO_FILE}: the index could not be written: {e}")),
+        }
+    }
     let mut reader = match AviReader::open(&avi_path) {
         Ok(r) => r,
         Err(e) => {
@@ -424,12 +479,20 @@ fn check_video(dir: &Path, meta: &mut RunMeta, sig: &Signals, recovering: bool) 
     };
     let n = reader.frame_count().min(frames.len());
     info.frames = n as u64;
+    info.frames_in_file = reader.frame_count() as u64;
     info.width = reader.width;
     info.height = reader.height;
     if info.fps_nominal == 0.0 {
         info.fps_nominal = reader.fps;
     }
-    info.repaired = reader.repaired;
+    info.repaired = reader.repaired || info.index_written;
+    if reader.frame_count() != frames.len() {
+        meta.warnings.push(format!(
+            "{VIDEO_FILE} holds {} whole frames and {VIDEO_FRAMES_FILE} lists {}: the first {n} are used",
+            reader.frame_count(),
+            frames.len()
+        ));
+    }
     let t: Vec<f64> = frames[..n].iter().map(|f| f.2).collect();
     info.fps_measured = match (t.first(), t.last()) {
         (Some(a), Some(b)) if b > a => Some((n - 1) as f64 / (b - a)),
@@ -440,6 +503,17 @@ fn check_video(dir: &Path, meta: &mut RunMeta, sig: &Signals, recovering: bool) 
             .windows(2)
             .map(|w| w[1].1.saturating_sub(w[0].1 + 1))
             .sum();
+    }
+    let expected = info.frames + info.dropped;
+    if expected > 0 && info.dropped * 20 > expected {
+        meta.warnings.push(format!(
+            "the camera dropped {} of {expected} frames ({:.0} %): it or this machine could not keep up at {:.0} fps, {}×{}; lower the frame rate or the size",
+            info.dropped,
+            100.0 * info.dropped as f64 / expected as f64,
+            info.fps_nominal,
+            info.width,
+            info.height
+        ));
     }
     let settings = LedCheckSettings::default();
     // Brightness measured while recording saves decoding every frame again;
@@ -523,6 +597,22 @@ pub fn open_run(dir: &Path) -> Result<(RunMeta, OpenState), RunError> {
     meta.status = RunStatus::Recovered;
     meta.warnings
         .push("the recording was cut short (the recorder stopped unexpectedly); recovered from the stream files".into());
+    match super::imu::recover(dir, true) {
+        Ok(Some(s)) => {
+            let words = format!(
+                "{} IMU files: {}",
+                s.sensors.len(),
+                s.events.join("; ")
+            );
+            if let Some(r) = meta.recovery.as_mut() {
+                r.imu = Some(words);
+            }
+        }
+        Ok(None) => {}
+        Err(e) => meta
+            .warnings
+            .push(format!("the IMU files could not be recovered: {e}")),
+    }
     meta.save(dir)?;
     let _ = std::fs::remove_file(&lock_path);
     if let Some(session) = dir.parent() {

@@ -625,3 +625,203 @@ pub fn stop_for_record(rec: Option<ImuRecorder>) {
         Err(e) => eprintln!("IMU files: {e}"),
     }
 }
+
+/// One `imu_<segment>.csv` read back: the series on the refit clock.
+struct RecoveredSensor {
+    segment: ImuSegment,
+    series: SensorSeries,
+    refit: Option<ClockFitReport>,
+    damaged: super::store::DamagedLines,
+}
+
+fn read_imu_file(path: &Path, segment: ImuSegment) -> Result<RecoveredSensor, StoreError> {
+    let bytes = std::fs::read(path).map_err(|e| StoreError::io(path, e))?;
+    let text = String::from_utf8_lossy(&bytes);
+    let mut lines = text.split('\n').peekable();
+    if !lines.next().is_some_and(|h| h.starts_with(IMU_HEADER)) {
+        return Err(StoreError::BadCsv {
+            path: path.to_path_buf(),
+            line: 1,
+            message: "not a poolside IMU stream (header differs)".into(),
+        });
+    }
+    let mut damaged = super::store::DamagedLines::default();
+    let mut rows: Vec<(f64, f64, Vec3, Vec3, Option<Vec3>)> = Vec::new();
+    let mut i = 1;
+    while let Some(line) = lines.next() {
+        i += 1;
+        let last = lines.peek().is_none();
+        if line.is_empty() && last {
+            break;
+        }
+        match parse_imu_row(line) {
+            Some(r) => rows.push(r),
+            // No newline after it: the row the crash cut.
+            None if last => {}
+            None => damaged.add(i, line.len(), "not a whole IMU row"),
+        }
+    }
+    // One fit per continuous device clock; with more than one (a device
+    // reset) the online times stay, as at Stop.
+    let mut fit = crate::clock::ClockFit::new();
+    let continuous = rows.windows(2).all(|w| w[1].0 >= w[0].0);
+    if continuous {
+        for r in &rows {
+            fit.add(r.0, r.1);
+        }
+    }
+    let mut refit = fit.report();
+    let mut series = SensorSeries::default();
+    let mut max_delay_s: f64 = 0.0;
+    for (device_s, arrival_s, accel, gyro, mag) in rows {
+        let t = fit.to_session(device_s).unwrap_or(arrival_s);
+        max_delay_s = max_delay_s.max(arrival_s - t);
+        series.push(t, accel, gyro, mag);
+    }
+    // As the DAQ's refit reports it: the longest arrival delay.
+    if let Some(r) = refit.as_mut() {
+        r.residual_max_s = max_delay_s;
+    }
+    Ok(RecoveredSensor {
+        segment,
+        series,
+        refit,
+        damaged,
+    })
+}
+
+/// (device_s, arrival_s, accel, gyro, mag) of one row, None if damaged.
+fn parse_imu_row(line: &str) -> Option<(f64, f64, Vec3, Vec3, Option<Vec3>)> {
+    let f: Vec<&str> = line.trim_end_matches('\r').split(',').collect();
+    if f.len() < 20 {
+        return None;
+    }
+    let num = |i: usize| f[i].parse::<f64>().ok().filter(|v| v.is_finite());
+    let tri = |i: usize| -> Option<Option<Vec3>> {
+        if f[i..i + 3].iter().all(|x| x.is_empty()) {
+            return Some(None);
+        }
+        Some(Some([num(i)?, num(i + 1)?, num(i + 2)?]))
+    };
+    let (device_s, arrival_s) = (num(1)?, num(2)?);
+    num(0)?;
+    let (ln, wr, gyro, mag) = (tri(4)?, tri(7)?, tri(10)?, tri(13)?);
+    let accel = match (ln, wr) {
+        (Some(l), _) if l.iter().all(|v| v.abs() < 20.0) => l,
+        (_, Some(w)) => w,
+        (Some(l), None) => l,
+        (None, None) => return None,
+    };
+    Some((device_s, arrival_s, accel, gyro?, mag))
+}
+
+/// Rebuilds `imu.json` (and the joint angles) of a run the recorder did not
+/// finish, from its `imu_<segment>.csv` files: every good row is kept,
+/// damaged rows are skipped and counted, each device clock is fitted again.
+/// `Ok(None)`: nothing to recover (no IMU files, or `imu.json` exists).
+/// With `write` false (a read-only folder) the summary is made in memory.
+pub fn recover(run_dir: &Path, write: bool) -> Result<Option<ImuSummary>, StoreError> {
+    if run_dir.join(IMU_SUMMARY_FILE).exists() {
+        return Ok(None);
+    }
+    let mut sensors = Vec::new();
+    for seg in [
+        ImuSegment::Shank,
+        ImuSegment::Thigh,
+        ImuSegment::Pelvis,
+        ImuSegment::Sternum,
+    ] {
+        let path = run_dir.join(imu_file_name(seg));
+        if path.exists() {
+            sensors.push(read_imu_file(&path, seg)?);
+        }
+    }
+    if sensors.is_empty() {
+        return Ok(None);
+    }
+    let options = ImuOptions::default();
+    let refs: Vec<(ImuSegment, &SensorSeries)> = sensors
+        .iter()
+        .filter(|s| !s.series.is_empty())
+        .map(|s| (s.segment, &s.series))
+        .collect();
+    let (angles, calibration, angles_error) = match angles_from_sensors(
+        &refs,
+        options.angles_rate_hz,
+        options.filter,
+        &options.still,
+    ) {
+        Ok((a, c)) => {
+            if write {
+                write_atomic(&run_dir.join(IMU_ANGLES_FILE), a.to_csv().as_bytes())?;
+            }
+            (
+                Some(ImuAnglesInfo {
+                    file: IMU_ANGLES_FILE.into(),
+                    samples: a.len(),
+                    rate_hz: options.angles_rate_hz,
+                    first_t_s: a.t_s.first().copied(),
+                    last_t_s: a.t_s.last().copied(),
+                }),
+                Some(c),
+                None,
+            )
+        }
+        Err(e) => (None, None, Some(e)),
+    };
+    let mut events = Vec::new();
+    let summaries = sensors
+        .iter()
+        .map(|s| {
+            let n = s.series.len();
+            events.push(format!(
+                "{}: recovered {n} samples from {}{}",
+                s.segment,
+                imu_file_name(s.segment),
+                if s.damaged.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "; {} damaged lines skipped ({})",
+                        s.damaged.count,
+                        s.damaged.first.join("; ")
+                    )
+                }
+            ));
+            let span = match (s.series.t_s.first(), s.series.t_s.last()) {
+                (Some(a), Some(b)) if b > a => Some(b - a),
+                _ => None,
+            };
+            ImuSensorSummary {
+                segment: s.segment,
+                file: imu_file_name(s.segment),
+                samples: n as u64,
+                measured_rate_hz: span.map(|d| (n - 1) as f64 / d),
+                refit: s.refit,
+                reader: ImuReaderStats {
+                    segment: Some(s.segment),
+                    port: "(recovered from the file; the reader's counts were lost)".into(),
+                    packets: n as u64,
+                    first_t_s: s.series.t_s.first().copied(),
+                    last_t_s: s.series.t_s.last().copied(),
+                    clock_fits: s.refit.into_iter().collect(),
+                    ..Default::default()
+                },
+            }
+        })
+        .collect();
+    let summary = ImuSummary {
+        schema: IMU_SCHEMA.into(),
+        schema_version: IMU_VERSION,
+        sensors: summaries,
+        calibration,
+        angles,
+        angles_error,
+        events,
+        write_errors: Vec::new(),
+    };
+    if write {
+        write_json_atomic(&run_dir.join(IMU_SUMMARY_FILE), &summary)?;
+    }
+    Ok(Some(summary))
+}

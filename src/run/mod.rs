@@ -8,3 +8,4 @@ pub mod imu;
 pub mod signals;
 pub mod state;
 pub mod store;
+pub mod verify;

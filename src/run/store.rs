@@ -109,6 +109,12 @@ pub struct Recovery {
     pub last_t_s: Option<f64>,
     /// A half-written last line was dropped.
     pub dropped_partial_line: bool,
+    /// Damaged lines of `daq.csv` skipped (the good ones all kept).
+    #[serde(default)]
+    pub damaged_lines: DamagedLines,
+    /// The IMU files recovered (imu.json rebuilt from them), in words.
+    #[serde(default)]
+    pub imu: Option<String>,
 }
 
 /// The run's video, in run.json.
@@ -129,6 +135,17 @@ pub struct VideoInfo {
     pub latency_calibration_ms: Option<f64>,
     /// The file was cut short and its index rebuilt.
     pub repaired: bool,
+    /// Whole frames in the AVI and rows in the frame list when the run was
+    /// finished or recovered: they must agree (a crash may leave a frame
+    /// in one and not the other; the shorter count is used).
+    pub frames_in_file: u64,
+    pub frames_listed: u64,
+    /// Damaged rows of the frame list skipped.
+    pub list_damaged: DamagedLines,
+    /// A recovery wrote the missing index into the AVI (players open it)
+    /// and cut this many bytes of a half-written frame.
+    pub index_written: bool,
+    pub cut_bytes: u64,
     pub failed: Option<String>,
     /// LED region found (or given), x, y, w, h in pixels.
     pub led_roi: Option<[usize; 4]>,
@@ -137,46 +154,85 @@ pub struct VideoInfo {
     pub led_pairs: Vec<(f64, f64, bool)>,
 }
 
-/// Frame times from `video_frames.csv`: (frame, camera index, t_s).
-pub fn read_video_frames(
-    path: &Path,
-    tolerate_partial_tail: bool,
-) -> Result<Vec<(usize, u64, f64)>, StoreError> {
-    let text = std::fs::read_to_string(path).map_err(|e| StoreError::io(path, e))?;
-    let bad = |line: usize, message: String| StoreError::BadCsv {
-        path: path.to_path_buf(),
-        line,
-        message,
-    };
-    let mut lines = text.lines().peekable();
+/// `video_frames.csv` read back, damaged rows skipped and counted.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameList {
+    /// (frame, camera index, t_s).
+    pub rows: Vec<(usize, u64, f64)>,
+    pub damaged: DamagedLines,
+    /// A half-written last row (a crash) was dropped.
+    pub dropped_partial_line: bool,
+}
+
+/// Reads `video_frames.csv` keeping every good row (a recovery must not
+/// discard frames for one bad line).
+pub fn read_frame_list(path: &Path) -> Result<FrameList, StoreError> {
+    let bytes = std::fs::read(path).map_err(|e| StoreError::io(path, e))?;
+    let text = String::from_utf8_lossy(&bytes);
+    let mut lines = text.split('\n').peekable();
     if lines.next().map(str::trim_end) != Some(crate::recorder::VIDEO_FRAMES_HEADER) {
-        return Err(bad(
-            1,
-            "not a poolside video frame list (header differs)".into(),
-        ));
+        return Err(StoreError::BadCsv {
+            path: path.to_path_buf(),
+            line: 1,
+            message: "not a poolside video frame list (header differs)".into(),
+        });
     }
-    let mut out = Vec::new();
+    let mut out = FrameList::default();
     let mut i = 1;
     while let Some(line) = lines.next() {
         i += 1;
         let last = lines.peek().is_none();
-        let f: Vec<&str> = line.split(',').collect();
+        if last && line.is_empty() {
+            break;
+        }
+        let f: Vec<&str> = line.trim_end_matches('\r').split(',').collect();
         let parsed = (f.len() == 3)
             .then(|| {
                 Some((
                     f[0].parse().ok()?,
                     f[1].parse().ok()?,
-                    f[2].parse::<f64>().ok()?,
+                    f[2].parse::<f64>().ok().filter(|t| t.is_finite())?,
                 ))
             })
             .flatten();
         match parsed {
-            Some(row) => out.push(row),
-            None if last && tolerate_partial_tail && !text.ends_with('\n') => {}
-            None => return Err(bad(i, format!("bad row '{line}'"))),
+            Some(row) => out.rows.push(row),
+            // No newline after it: the row a crash cut short.
+            None if last => out.dropped_partial_line = true,
+            None => out
+                .damaged
+                .add(i, line.len(), &format!("bad row '{}'", safe_excerpt(line, 40))),
         }
     }
     Ok(out)
+}
+
+/// Frame times from `video_frames.csv`: (frame, camera index, t_s). A
+/// damaged row is an error; with `tolerate_partial_tail` a half-written
+/// last row is dropped.
+pub fn read_video_frames(
+    path: &Path,
+    tolerate_partial_tail: bool,
+) -> Result<Vec<(usize, u64, f64)>, StoreError> {
+    let l = read_frame_list(path)?;
+    let bad = |line: usize, message: String| StoreError::BadCsv {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    if let (Some(line), Some(first)) = (l.damaged.first_line, l.damaged.first.first()) {
+        return Err(bad(
+            line,
+            format!(
+                "{} damaged rows (first {first}); `poolside inspect` reports them",
+                l.damaged.count
+            ),
+        ));
+    }
+    if l.dropped_partial_line && !tolerate_partial_tail {
+        return Err(bad(l.rows.len() + 2, "the last row is cut short".into()));
+    }
+    Ok(l.rows)
 }
 
 /// Frame times for playback on the DAQ's clock: the driver's stamps less
@@ -542,6 +598,59 @@ pub struct DaqTable {
     pub force_n: [Vec<f64>; 3],
     /// A half-written last line (a crash) was dropped.
     pub dropped_partial_line: bool,
+    /// Damaged lines skipped (recovering only): what power loss or a bad
+    /// sector leaves inside a file, and the first few, shown safely.
+    pub damaged: DamagedLines,
+}
+
+/// Lines of a stream file that could not be read and were skipped.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DamagedLines {
+    pub count: u64,
+    pub bytes: u64,
+    /// The first damaged line's number (1 = the header).
+    pub first_line: Option<usize>,
+    /// The first few, as `line N: reason` with control characters escaped.
+    pub first: Vec<String>,
+}
+
+impl DamagedLines {
+    const KEPT: usize = 5;
+
+    pub fn add(&mut self, line: usize, raw_len: usize, reason: &str) {
+        self.count += 1;
+        self.bytes += raw_len as u64 + 1;
+        self.first_line.get_or_insert(line);
+        if self.first.len() < Self::KEPT {
+            self.first.push(format!("line {line}: {}", safe_excerpt(reason, 80)));
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+}
+
+/// At most `max` characters of `text`, control characters (a NUL block,
+/// an ESC sequence) escaped so that a message can be printed safely.
+pub fn safe_excerpt(text: &str, max: usize) -> String {
+    let mut out = String::new();
+    let mut n = 0;
+    let mut chars = text.chars();
+    for c in chars.by_ref() {
+        if n >= max {
+            out.push('…');
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+        n += 1;
+    }
+    out
 }
 
 impl DaqTable {
@@ -553,10 +662,11 @@ impl DaqTable {
         self.seq.is_empty()
     }
 
-    /// Reads `daq.csv`. With `tolerate_partial_tail`, a damaged last line
-    /// (what a crash leaves) is dropped and noted; anywhere else a bad line
-    /// is an error naming the line.
-    pub fn read(path: &Path, tolerate_partial_tail: bool) -> Result<Self, StoreError> {
+    /// Reads `daq.csv`. With `recovering`, a damaged last line (what a
+    /// crash leaves) is dropped and noted, and damaged lines elsewhere are
+    /// skipped and counted (good data is never discarded for bad lines);
+    /// without, any bad line is an error naming it.
+    pub fn read(path: &Path, recovering: bool) -> Result<Self, StoreError> {
         let f = File::open(path).map_err(|e| StoreError::io(path, e))?;
         let mut lines = BufReader::new(f).split(b'\n').enumerate().peekable();
         let bad = |line: usize, message: String| StoreError::BadCsv {
@@ -590,11 +700,9 @@ impl DaqTable {
             }
             match parse_daq_line(&line) {
                 Ok(row) => t.push(row),
-                Err(msg) if is_last && tolerate_partial_tail => {
-                    let _ = msg;
-                    t.dropped_partial_line = true;
-                }
-                Err(msg) => return Err(bad(i + 1, msg)),
+                Err(_) if is_last && recovering => t.dropped_partial_line = true,
+                Err(msg) if recovering => t.damaged.add(i + 1, line.len(), &msg),
+                Err(msg) => return Err(bad(i + 1, safe_excerpt(&msg, 80))),
             }
         }
         Ok(t)
@@ -635,12 +743,12 @@ fn parse_daq_line(line: &[u8]) -> Result<DaqRow, String> {
     }
     fn p<T: std::str::FromStr>(f: &[&str], i: usize, name: &str) -> Result<T, String> {
         f[i].parse::<T>()
-            .map_err(|_| format!("bad {name} '{}'", f[i]))
+            .map_err(|_| format!("bad {name} '{}'", safe_excerpt(f[i], 24)))
     }
     let led = match f[8] {
         "0" => false,
         "1" => true,
-        other => return Err(format!("bad led '{other}'")),
+        other => return Err(format!("bad led '{}'", safe_excerpt(other, 24))),
     };
     Ok(DaqRow {
         seq: p(&f, 0, "seq")?,
@@ -803,19 +911,27 @@ mod tests {
         assert_eq!(t.len(), 2);
         assert!(t.dropped_partial_line);
 
-        // A bad line in the middle is always an error.
+        // A bad line in the middle: an error on a complete run; skipped,
+        // counted and shown safely when recovering (the good lines kept).
         let lines: Vec<&str> = text.lines().collect();
         std::fs::write(
             &p,
-            format!("{}\n{}\ngarbage\n{}\n", lines[0], lines[1], lines[2]),
+            format!(
+                "{}\n{}\n\0\x1b[2J{}\n{}\n",
+                lines[0],
+                lines[1],
+                ",0".repeat(20),
+                lines[2]
+            ),
         )
         .unwrap();
-        assert!(
-            DaqTable::read(&p, true)
-                .unwrap_err()
-                .to_string()
-                .contains("line 3")
-        );
+        let e = DaqTable::read(&p, false).unwrap_err().to_string();
+        assert!(e.contains("line 3"), "{e}");
+        let t = DaqTable::read(&p, true).unwrap();
+        assert_eq!(t.seq, vec![7, 8]);
+        assert_eq!(t.damaged.count, 1);
+        assert!(!t.damaged.first[0].contains('\x1b'), "{:?}", t.damaged);
+        assert!(t.damaged.first[0].contains("line 3"), "{:?}", t.damaged);
         // Wrong file entirely.
         std::fs::write(&p, "a,b,c\n1,2,3\n").unwrap();
         assert!(

@@ -61,13 +61,9 @@ pub enum ForwardError {
     #[error("drag calibration did not converge: mean speed {speed_m_s:.3} m/s for C_D {cd:.4}")]
     Calibration { cd: f64, speed_m_s: f64 },
     #[error(
-        "the truth before t = {held_from_s:.3} s is no longer held (the last {history_s:.0} s are kept); asked from {asked_s:.3} s"
+        "the full truth is kept up to t = {kept_to_s:.3} s only (ForwardSettings::truth_kept_s); asked up to {asked_s:.3} s"
     )]
-    Evicted {
-        asked_s: f64,
-        held_from_s: f64,
-        history_s: f64,
-    },
+    NotKept { asked_s: f64, kept_to_s: f64 },
 }
 
 /// Integration and control settings, SI units.
@@ -86,10 +82,18 @@ pub struct ForwardSettings {
     /// Lighthill's reactive loads on (off: the body in a vacuum with drag,
     /// a check of the mechanics).
     pub reactive: bool,
-    /// Stored trajectory kept behind the newest sample, seconds. The demo
-    /// rig runs for hours in real time (≈ 0.6 kB a step, 0.6 MB a second):
-    /// readers ask for now, the tests' truth for runs of under a minute.
-    pub history_s: f64,
+    /// The full ground truth (torques, powers, ≈ 0.6 kB a step) is kept
+    /// for this long from the start of the settling run, seconds: the
+    /// tests' and benches' runs are shorter. The demo rig runs for hours in
+    /// real time, and kept everything (0.6 MB a second) before.
+    pub truth_kept_s: f64,
+    /// The root's path (48 bytes a step), which every reader needs, is kept
+    /// for this long from the start (the IMU simulators replay the swim
+    /// from its start in each run) ...
+    pub root_head_s: f64,
+    /// ... and for this long behind the newest step (the tow line and the
+    /// camera read now), seconds.
+    pub root_tail_s: f64,
 }
 
 impl Default for ForwardSettings {
@@ -101,7 +105,9 @@ impl Default for ForwardSettings {
             steering: true,
             steer: Steering::default(),
             reactive: true,
-            history_s: 120.0,
+            truth_kept_s: 60.0,
+            root_head_s: 330.0,
+            root_tail_s: 120.0,
         }
     }
 }
@@ -777,10 +783,27 @@ pub struct TruthSample {
 struct Run {
     t_s: f64,
     y: State,
-    /// The newest `history_s` of the trajectory; `samples[0]` is step
-    /// `first_step` (time `−settle_s + first_step·h`).
-    samples: std::collections::VecDeque<TruthSample>,
-    first_step: usize,
+    /// Steps simulated so far (step k is at `−settle_s + k·h`).
+    steps: usize,
+    /// The full truth of steps `0..samples.len()`.
+    samples: Vec<TruthSample>,
+    /// The root (x, z, rotation; rates) of steps `0..head.len()` ...
+    head: Vec<RootState>,
+    /// ... and of steps `tail_first..tail_first + tail.len()`.
+    tail: std::collections::VecDeque<RootState>,
+    tail_first: usize,
+}
+
+/// Root position (x, z, rotation) and rates at one step.
+type RootState = [f64; 6];
+
+impl Run {
+    fn root(&self, step: usize) -> Option<&RootState> {
+        self.head.get(step).or_else(|| {
+            step.checked_sub(self.tail_first)
+                .and_then(|k| self.tail.get(k))
+        })
+    }
 }
 
 /// The forward-simulated swimmer: a trajectory from `−settle_s`, extended in
@@ -834,8 +857,11 @@ impl ForwardSwimmer {
             run: Mutex::new(Run {
                 t_s: -settings.settle_s,
                 y,
-                samples: std::collections::VecDeque::new(),
-                first_step: 0,
+                steps: 0,
+                samples: Vec::new(),
+                head: Vec::new(),
+                tail: std::collections::VecDeque::new(),
+                tail_first: 0,
             }),
             settings,
         };
@@ -864,27 +890,47 @@ impl ForwardSwimmer {
         let mut run = self.run.lock().unwrap_or_else(|e| e.into_inner());
         let h = self.settings.step_s;
         let ctx = self.ctx();
+        let steps_in = |d_s: f64| ((d_s / h).ceil() as usize).max(2);
+        let (full_n, head_n, tail_n) = (
+            steps_in(self.settings.truth_kept_s),
+            steps_in(self.settings.root_head_s),
+            steps_in(self.settings.root_tail_s),
+        );
         while run.t_s < t_s + 2.0 * h {
             // Chunks of 20 ms: every step is the same whoever asks, and a
             // reader in real time (the DAQ box at 1 kHz, the camera) waits
             // a millisecond or two per chunk rather than tens once a second.
             let n = ((0.02 / h).round() as usize).max(1);
             for _ in 0..n {
-                let step = run.first_step + run.samples.len();
+                let step = run.steps;
                 let t = -self.settings.settle_s + step as f64 * h;
                 let y = run.y;
                 let sample = self.sample(&ctx, t, &y);
                 if !sample.q.iter().all(|v| v.is_finite()) || sample.q[1].abs() > 50.0 {
                     return Err(ForwardError::Diverged { t_s: t });
                 }
-                run.samples.push_back(sample);
+                let root = [
+                    sample.q[0],
+                    sample.q[1],
+                    sample.q[2],
+                    sample.qd[0],
+                    sample.qd[1],
+                    sample.qd[2],
+                ];
+                if step < head_n {
+                    run.head.push(root);
+                }
+                run.tail.push_back(root);
+                if run.tail.len() > tail_n {
+                    run.tail.pop_front();
+                    run.tail_first += 1;
+                }
+                if step < full_n {
+                    run.samples.push(sample);
+                }
+                run.steps += 1;
                 run.y = ctx.rk4(t, &y, h);
                 run.t_s = t + h;
-            }
-            let keep = ((self.settings.history_s / h).ceil() as usize).max(2);
-            while run.samples.len() > keep {
-                run.samples.pop_front();
-                run.first_step += 1;
             }
         }
         Ok(())
@@ -941,30 +987,28 @@ impl ForwardSwimmer {
         }
     }
 
-    /// Every sample held (what a diverged run reached, within `history_s`).
+    /// Every full sample kept (what a diverged run reached, within
+    /// `truth_kept_s`).
     pub fn samples_so_far(&self) -> Vec<TruthSample> {
         self.run
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .samples
-            .iter()
-            .cloned()
-            .collect()
+            .clone()
     }
 
     /// The stored samples over `[a, b]` (extending the run if needed); an
-    /// error if `a` is older than the history kept.
+    /// error beyond `truth_kept_s`.
     pub fn samples(&self, a_s: f64, b_s: f64) -> Result<Vec<TruthSample>, ForwardError> {
-        self.ensure(b_s)?;
-        let run = self.run.lock().unwrap_or_else(|e| e.into_inner());
-        let held_from_s = run.samples.front().map_or(f64::INFINITY, |s| s.t_s);
-        if a_s < held_from_s - 1e-9 && a_s >= -self.settings.settle_s && run.first_step > 0 {
-            return Err(ForwardError::Evicted {
-                asked_s: a_s,
-                held_from_s,
-                history_s: self.settings.history_s,
+        let kept_to_s = -self.settings.settle_s + self.settings.truth_kept_s;
+        if b_s > kept_to_s {
+            return Err(ForwardError::NotKept {
+                asked_s: b_s,
+                kept_to_s,
             });
         }
+        self.ensure(b_s)?;
+        let run = self.run.lock().unwrap_or_else(|e| e.into_inner());
         Ok(run
             .samples
             .iter()
@@ -982,21 +1026,19 @@ impl ForwardSwimmer {
         if self.ensure(t).is_err() {
             // A diverged run has no later truth: hold the last sample.
             let run = self.run.lock().unwrap_or_else(|e| e.into_inner());
-            let s = run.samples.back().expect("a run has samples");
-            return (
-                [s.q[0], s.q[1], s.q[2]],
-                [s.qd[0], s.qd[1], s.qd[2]],
-                [0.0; 3],
-            );
+            let s = run.tail.back().expect("a run has samples");
+            return ([s[0], s[1], s[2]], [s[3], s[4], s[5]], [0.0; 3]);
         }
         let run = self.run.lock().unwrap_or_else(|e| e.into_inner());
-        // Older than the history kept: the oldest pair held (only a reader
-        // far behind real time asks, and it gets a still, not a panic).
-        let k = (((t - t0) / h).floor() as usize)
-            .saturating_sub(run.first_step)
-            .min(run.samples.len() - 2);
-        let (a, b) = (&run.samples[k], &run.samples[k + 1]);
-        let s = ((t - a.t_s) / h).clamp(0.0, 1.0);
+        let k = (((t - t0) / h).floor() as usize).min(run.steps - 2);
+        // Between the head and the tail (a reader far behind real time):
+        // the oldest pair of the tail, a still rather than a panic.
+        let (k, a, b) = match (run.root(k), run.root(k + 1)) {
+            (Some(a), Some(b)) => (k, *a, *b),
+            _ => (run.tail_first, run.tail[0], run.tail[1]),
+        };
+        let a_t = t0 + k as f64 * h;
+        let s = ((t - a_t) / h).clamp(0.0, 1.0);
         let (h00, h10, h01, h11) = (
             (1.0 + 2.0 * s) * (1.0 - s) * (1.0 - s),
             s * (1.0 - s) * (1.0 - s),
@@ -1012,8 +1054,9 @@ impl ForwardSwimmer {
         let mut p = [0.0; 3];
         let mut v = [0.0; 3];
         for c in 0..3 {
-            p[c] = h00 * a.q[c] + h10 * h * a.qd[c] + h01 * b.q[c] + h11 * h * b.qd[c];
-            v[c] = (d00 * a.q[c] + d01 * b.q[c]) / h + d10 * a.qd[c] + d11 * b.qd[c];
+            let (aq, ad, bq, bd) = (a[c], a[c + 3], b[c], b[c + 3]);
+            p[c] = h00 * aq + h10 * h * ad + h01 * bq + h11 * h * bd;
+            v[c] = (d00 * aq + d01 * bq) / h + d10 * ad + d11 * bd;
         }
         (p, v, [0.0; 3])
     }

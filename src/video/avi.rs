@@ -247,6 +247,8 @@ pub struct AviReader {
     frames: Vec<(u64, u32)>,
     /// The index was missing (a cut-short file) and was rebuilt by a scan.
     pub repaired: bool,
+    /// Where the `movi` fourcc is (index offsets count from it).
+    movi_fourcc: u64,
 }
 
 impl AviReader {
@@ -358,6 +360,7 @@ impl AviReader {
             fps,
             frames,
             repaired,
+            movi_fourcc,
         })
     }
 
@@ -394,6 +397,78 @@ impl AviReader {
         let j = self.read_jpeg(index).map_err(|e| e.to_string())?;
         super::image::RgbImage::decode_jpeg(&j).map_err(|e| format!("frame {index}: {e}"))
     }
+}
+
+/// What [`repair_index`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IndexRepair {
+    /// Whole frames in the file (all kept).
+    pub frames: usize,
+    /// Bytes after the last whole frame (a frame the crash cut) removed.
+    pub cut_bytes: u64,
+    /// The file had no index and now has one (false: it was whole).
+    pub written: bool,
+}
+
+/// Makes a cut-short AVI whole again, in place: the bytes after the last
+/// whole frame (part of a frame) are removed, the `idx1` index is appended
+/// and the RIFF, `movi`, `avih` and `strh` sizes and counts are set, so that
+/// every player and ffmpeg open it, not only this reader. A whole file is
+/// left untouched.
+pub fn repair_index(path: &Path) -> Result<IndexRepair, AviError> {
+    let r = AviReader::open(path)?;
+    if !r.repaired {
+        return Ok(IndexRepair {
+            frames: r.frame_count(),
+            cut_bytes: 0,
+            written: false,
+        });
+    }
+    let io = |e| AviError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let movi_data = r.movi_fourcc + 4;
+    let end = r
+        .frames
+        .last()
+        .map_or(movi_data, |&(at, len)| at + len as u64 + (len as u64 & 1));
+    let mut f = File::options().read(true).write(true).open(path).map_err(io)?;
+    let file_len = f.metadata().map_err(io)?.len();
+    let mut head = vec![0u8; r.movi_fourcc.min(1 << 16) as usize];
+    f.read_exact(&mut head).map_err(io)?;
+    f.set_len(end).map_err(io)?;
+    let mut idx = Vec::with_capacity(8 + 16 * r.frames.len());
+    idx.extend_from_slice(b"idx1");
+    idx.extend_from_slice(&le32(16 * r.frames.len() as u32));
+    for &(at, len) in &r.frames {
+        idx.extend_from_slice(b"00dc");
+        idx.extend_from_slice(&le32(AVIIF_KEYFRAME));
+        idx.extend_from_slice(&le32((at - 8 - r.movi_fourcc) as u32));
+        idx.extend_from_slice(&le32(len));
+    }
+    f.seek(SeekFrom::Start(end)).map_err(io)?;
+    f.write_all(&idx).map_err(io)?;
+    let mut patch = |at: u64, v: u32| -> Result<(), AviError> {
+        f.seek(SeekFrom::Start(at)).map_err(io)?;
+        f.write_all(&le32(v)).map_err(io)
+    };
+    let n = r.frames.len() as u32;
+    patch(4, (end + idx.len() as u64 - 8) as u32)?;
+    patch(r.movi_fourcc - 4, (end - r.movi_fourcc) as u32)?;
+    let find = |tag: &[u8; 4]| head.windows(4).position(|w| w == tag).map(|p| p as u64);
+    if let Some(p) = find(b"avih") {
+        patch(p + 8 + 16, n)?;
+    }
+    if let Some(p) = find(b"strh") {
+        patch(p + 8 + 32, n)?;
+    }
+    f.sync_all().map_err(io)?;
+    Ok(IndexRepair {
+        frames: r.frames.len(),
+        cut_bytes: file_len - end,
+        written: true,
+    })
 }
 
 fn parse_hdrl(body: &[u8]) -> Option<(u32, u32, f64)> {
@@ -482,6 +557,20 @@ mod tests {
         assert!(r.repaired);
         assert_eq!(r.frame_count(), 9);
         assert_eq!(r.read_jpeg(8).unwrap(), frames[8]);
+        drop(r);
+        // Repaired in place: whole again, same frames, the cut frame's
+        // bytes gone; a second repair finds nothing to do.
+        let fix = repair_index(&p).unwrap();
+        assert_eq!((fix.frames, fix.written), (9, true));
+        let part = frames[9].len() as u64 + 8 - 100 + 1;
+        assert!(fix.cut_bytes.abs_diff(part) <= 1, "{fix:?} vs {part}");
+        let mut r = AviReader::open(&p).unwrap();
+        assert!(!r.repaired);
+        assert_eq!(r.frame_count(), 9);
+        for k in 0..9 {
+            assert_eq!(r.read_jpeg(k).unwrap(), frames[k]);
+        }
+        assert!(!repair_index(&p).unwrap().written);
         std::fs::remove_dir_all(&d).unwrap();
     }
 

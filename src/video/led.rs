@@ -240,7 +240,28 @@ pub fn check_series(
     let frame_t_s = &frame_t_s[..n];
     let block = settings.block_px.max(4);
     let mut dts: Vec<f64> = frame_t_s.windows(2).map(|w| w[1] - w[0]).collect();
-    let period = median(&mut dts);
+    // The frame period from the short intervals: the median would take a
+    // dropped frame's gap for the period once half the frames are lost.
+    dts.sort_by(f64::total_cmp);
+    let period = dts[dts.len() / 10];
+    let gaps = dts.iter().filter(|&&d| d > 1.5 * period).count();
+    if gaps * 5 > dts.len() {
+        // An edge between two frames that far apart cannot be timed to a
+        // fraction of a frame: a camera that cannot keep up (the overload
+        // case, 2283 of 2470 frames dropped, was once "verified" at
+        // 4.82 ± 13.69 ms where normal runs give 37.2 ± 0.5 ms).
+        return not_verified(
+            format!(
+                "{} of {} frame intervals are gaps of dropped frames (over 20 %): LED edges cannot be timed",
+                gaps,
+                dts.len()
+            ),
+            0,
+            daq.len(),
+            None,
+            None,
+        );
+    }
     let exposure = settings.exposure_s.unwrap_or(period);
     let candidates = series[0].len();
 

@@ -1,0 +1,135 @@
+//! What a run folder holds against what its `run.json` says: a file
+//! deleted, emptied or cut after the run was finished is found here, so
+//! that `poolside inspect` never calls a damaged run complete and `solve`
+//! can refuse files that do not match each other.
+
+use super::imu::{IMU_SUMMARY_FILE, ImuSummary};
+use super::store::{DAQ_FILE, DaqTable, RunMeta, SIGNALS_FILE, read_frame_list};
+use crate::recorder::{VIDEO_FILE, VIDEO_FRAMES_FILE};
+use crate::video::avi::AviReader;
+use std::path::Path;
+
+/// Everything found wrong, in words (empty: the folder matches run.json).
+pub fn check_run_files(dir: &Path, meta: &RunMeta) -> Vec<String> {
+    let mut out = Vec::new();
+    let size = |name: &str| std::fs::metadata(dir.join(name)).map(|m| m.len());
+    if let Some(d) = &meta.daq {
+        match size(DAQ_FILE) {
+            Err(_) => out.push(format!(
+                "{DAQ_FILE} is missing (run.json says {} samples)",
+                d.samples
+            )),
+            Ok(0) => out.push(format!(
+                "{DAQ_FILE} is empty (run.json says {} samples)",
+                d.samples
+            )),
+            Ok(_) => match DaqTable::read(&dir.join(DAQ_FILE), true) {
+                Err(e) => out.push(format!("{DAQ_FILE} cannot be read: {e}")),
+                Ok(t) => {
+                    let recorded = meta
+                        .recovery
+                        .as_ref()
+                        .map_or(0, |r| r.damaged_lines.count);
+                    if t.damaged.count > recorded {
+                        out.push(format!(
+                            "{DAQ_FILE} has {} damaged lines (first {})",
+                            t.damaged.count,
+                            t.damaged.first.join("; ")
+                        ));
+                    }
+                    if t.len() as u64 != d.samples {
+                        out.push(format!(
+                            "{DAQ_FILE} holds {} samples, run.json says {}",
+                            t.len(),
+                            d.samples
+                        ));
+                    }
+                }
+            },
+        }
+        if size(SIGNALS_FILE).is_err() {
+            out.push(format!(
+                "{SIGNALS_FILE} (velocity and force, derived from {DAQ_FILE}) is missing"
+            ));
+        }
+    }
+    if let Some(v) = meta.video.as_ref().filter(|v| v.failed.is_none()) {
+        let expected_frames = v.frames_in_file.max(v.frames);
+        match size(VIDEO_FILE) {
+            Err(_) => out.push(format!(
+                "{VIDEO_FILE} is missing (run.json says {} frames)",
+                v.frames
+            )),
+            Ok(0) => out.push(format!(
+                "{VIDEO_FILE} is empty (run.json says {} frames)",
+                v.frames
+            )),
+            Ok(_) => match AviReader::open(&dir.join(VIDEO_FILE)) {
+                Err(e) => out.push(format!("{VIDEO_FILE} cannot be read: {e}")),
+                Ok(r) => {
+                    if r.frame_count() as u64 != expected_frames {
+                        out.push(format!(
+                            "{VIDEO_FILE} holds {} whole frames, run.json says {expected_frames}",
+                            r.frame_count()
+                        ));
+                    }
+                    if r.repaired && meta.recovery.is_none() {
+                        out.push(format!(
+                            "{VIDEO_FILE} has lost its index (cut short after the run was finished)"
+                        ));
+                    }
+                }
+            },
+        }
+        match read_frame_list(&dir.join(VIDEO_FRAMES_FILE)) {
+            Err(e) => out.push(format!("{VIDEO_FRAMES_FILE}: {e}")),
+            Ok(l) => {
+                let listed = if v.frames_listed > 0 {
+                    v.frames_listed
+                } else {
+                    v.frames
+                };
+                if l.rows.len() as u64 != listed {
+                    out.push(format!(
+                        "{VIDEO_FRAMES_FILE} lists {} frames, run.json says {listed}",
+                        l.rows.len()
+                    ));
+                }
+                if l.damaged.count > v.list_damaged.count {
+                    out.push(format!(
+                        "{VIDEO_FRAMES_FILE} has {} damaged rows (first {})",
+                        l.damaged.count,
+                        l.damaged.first.join("; ")
+                    ));
+                }
+            }
+        }
+    }
+    if dir.join(IMU_SUMMARY_FILE).exists() {
+        match ImuSummary::load(dir) {
+            Err(e) => out.push(format!("{IMU_SUMMARY_FILE}: {e}")),
+            Ok(s) => {
+                for x in &s.sensors {
+                    match std::fs::read(dir.join(&x.file)) {
+                        Err(_) => out.push(format!(
+                            "{} is missing (imu.json says {} samples)",
+                            x.file, x.samples
+                        )),
+                        Ok(b) => {
+                            // Rows less the header; a cut last row counts.
+                            let rows = b.split(|&c| c == b'\n').filter(|l| !l.is_empty()).count();
+                            let rows = rows.saturating_sub(1) as u64;
+                            if rows < x.samples {
+                                out.push(format!(
+                                    "{} holds {rows} rows, imu.json says {} samples",
+                                    x.file, x.samples
+                                ));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}
