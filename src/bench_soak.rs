@@ -31,6 +31,12 @@ pub struct SoakSettings {
     pub session: Option<PathBuf>,
     pub fps: f64,
     pub imus: bool,
+    /// Growth is measured from the runs of the five minutes after this,
+    /// seconds: by then every bounded store is full by design (the last
+    /// four runs' video figures kept for a fast solve, the simulated
+    /// swimmer's root path for the IMUs' replay), so what grows after is a
+    /// leak. Every run's figures are printed regardless.
+    pub warmup_s: f64,
 }
 
 impl Default for SoakSettings {
@@ -43,6 +49,7 @@ impl Default for SoakSettings {
             session: None,
             fps: 50.0,
             imus: true,
+            warmup_s: 600.0,
         }
     }
 }
@@ -87,15 +94,33 @@ pub struct SoakRun {
     pub after: Resources,
 }
 
-/// Growth of a resource from the baseline (the mean over runs 2–4, after
-/// the allocator and thread pools have settled) to the last run.
-pub fn growth_percent(runs: &[SoakRun], f: impl Fn(&Resources) -> f64) -> Option<f64> {
-    if runs.len() < 5 {
+/// The runs growth is measured from: those ending in the five minutes
+/// after the warm-up (before the last run); none if the soak is too short.
+pub fn baseline_runs(runs: &[SoakRun], warmup_s: f64) -> &[SoakRun] {
+    let last = runs.len().saturating_sub(1);
+    let from = runs[..last].iter().position(|r| r.at_s >= warmup_s);
+    let to = runs[..last]
+        .iter()
+        .position(|r| r.at_s >= warmup_s + 300.0)
+        .unwrap_or(last);
+    match from {
+        Some(a) if a < to => &runs[a..to],
+        _ => &[],
+    }
+}
+
+/// Growth of a resource from the mean over `base` to the last run.
+pub fn growth_percent(
+    base: &[SoakRun],
+    runs: &[SoakRun],
+    f: impl Fn(&Resources) -> f64,
+) -> Option<f64> {
+    let last = f(&runs.last()?.after);
+    if base.is_empty() {
         return None;
     }
-    let base: f64 = runs[1..4].iter().map(|r| f(&r.after)).sum::<f64>() / 3.0;
-    let last = f(&runs[runs.len() - 1].after);
-    (base > 0.0).then(|| 100.0 * (last - base) / base)
+    let b = base.iter().map(|r| f(&r.after)).sum::<f64>() / base.len() as f64;
+    (b > 0.0).then(|| 100.0 * (last - b) / b)
 }
 
 pub fn run(s: &SoakSettings) -> Result<(), String> {
@@ -247,19 +272,32 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
     }
     drop(ctl);
     drop(sim);
-    let rss = growth_percent(&runs, |r| r.rss_mib);
-    let fds = growth_percent(&runs, |r| r.open_fds as f64);
-    let threads = growth_percent(&runs, |r| r.threads as f64);
-    let pct = |g: Option<f64>| g.map_or_else(|| "– (fewer than 5 runs)".into(), |g| format!("{g:+.1} %"));
+    let base = baseline_runs(&runs, s.warmup_s);
+    let rss = growth_percent(base, &runs, |r| r.rss_mib);
+    let fds = growth_percent(base, &runs, |r| r.open_fds as f64);
+    let threads = growth_percent(base, &runs, |r| r.threads as f64);
+    let pct = |g: Option<f64>| {
+        g.map_or_else(
+            || "– (no runs after the warm-up)".into(),
+            |g| format!("{g:+.1} %"),
+        )
+    };
     println!(
-        "soak: {} runs over {:.1} min; growth from runs 2–4 to the last: RSS {}, open files {}, threads {}; peak RSS {:.1} MiB",
+        "soak: {} runs over {:.1} min; growth from the {} runs after the {:.0} min warm-up (RSS {:.1} MiB) to the last: RSS {}, open files {}, threads {}; peak RSS {:.1} MiB",
         runs.len(),
         start.elapsed().as_secs_f64() / 60.0,
+        base.len(),
+        s.warmup_s / 60.0,
+        base.iter().map(|r| r.after.rss_mib).sum::<f64>() / base.len().max(1) as f64,
         pct(rss),
         pct(fds),
         pct(threads),
         crate::bench::max_rss_mib()
     );
+    if base.is_empty() {
+        println!("soak: too short to judge: run it past the warm-up plus 5 minutes");
+        return Ok(());
+    }
     let worst = [rss, fds, threads]
         .into_iter()
         .flatten()

@@ -243,6 +243,10 @@ pub enum BenchWhich {
         /// Without the four simulated IMUs.
         #[arg(long)]
         no_imus: bool,
+        /// Growth is judged after this warm-up, minutes (bounded stores
+        /// fill by design before it).
+        #[arg(long, default_value_t = 10.0, value_parser = crate::cli_values::soak_warmup_minutes)]
+        warmup_minutes: f64,
         /// Session folder (default: a temporary one, removed after).
         #[arg(long)]
         session: Option<PathBuf>,
@@ -366,8 +370,10 @@ pub fn run(cli: Cli) -> Result<(), String> {
                     fps,
                     no_imus,
                     session,
+                    warmup_minutes,
                 },
         }) => crate::bench_soak::run(&crate::bench_soak::SoakSettings {
+            warmup_s: warmup_minutes * 60.0,
             total_s: minutes * 60.0,
             run_every_s,
             run_s,

@@ -40,6 +40,11 @@ pub fn soak_minutes(s: &str) -> Result<f64, String> {
     positive_up_to(s, 1440.0, " min")
 }
 
+/// A soak's warm-up: 0 to 10 hours, minutes.
+pub fn soak_warmup_minutes(s: &str) -> Result<f64, String> {
+    within(s, 0.0, 600.0, " min")
+}
+
 /// A quiet period before a run (zero levels): 0–60 s.
 pub fn settle_s(s: &str) -> Result<f64, String> {
     within(s, 0.0, 60.0, " s")
