@@ -5,12 +5,12 @@
 //! shows as growth from the first runs (after warm-up) to the last.
 
 use crate::cli::{CameraArgs, SimFaults};
-use crate::sim::swimmer::Technique;
 use crate::clock::SessionClock;
 use crate::recorder::Station;
 use crate::run::controller::{RunController, RunSetup};
 use crate::run::store::{RunMeta, SessionDir};
 use crate::sim::daq::DaqSimulator;
+use crate::sim::swimmer::Technique;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -240,8 +240,7 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
             video_dropped: meta.video.as_ref().map_or(0, |v| v.dropped),
             imu_packets,
             imu_lost,
-            warnings: meta.warnings.len()
-                + usize::from(matches!(imu_summary, Some(Err(_)))),
+            warnings: meta.warnings.len() + usize::from(matches!(imu_summary, Some(Err(_)))),
             after: Resources::now(),
         };
         println!(

@@ -62,7 +62,10 @@ fn a_killed_and_damaged_run_is_recovered_whole() {
     rec.child.kill().unwrap();
     rec.wait();
     let before = RunMeta::load(&run).unwrap();
-    let camera = before.video.clone().expect("the camera is in run.json from the start");
+    let camera = before
+        .video
+        .clone()
+        .expect("the camera is in run.json from the start");
     assert!(!camera.source.is_empty(), "{camera:?}");
 
     // Power loss inside the file: 4 KiB of NULs across several lines.
@@ -107,7 +110,10 @@ fn a_killed_and_damaged_run_is_recovered_whole() {
             .skip(1)
             .filter(|l| !l.is_empty())
             .count() as u64;
-        assert!(s.samples + 1 >= rows && s.samples > 1000, "{s:?}: {rows} rows");
+        assert!(
+            s.samples + 1 >= rows && s.samples > 1000,
+            "{s:?}: {rows} rows"
+        );
         assert!(s.refit.is_some(), "{s:?}");
     }
     assert!(r.imu.is_some(), "{r:?}");
@@ -124,17 +130,17 @@ fn a_killed_and_damaged_run_is_recovered_whole() {
         v.frames_in_file.abs_diff(v.frames_listed) <= 5,
         "video and frame list differ by more than 100 ms at 50 fps: {v:?}"
     );
-    assert!(
-        stdout.contains("index written into the file"),
-        "{stdout}"
-    );
+    assert!(stdout.contains("index written into the file"), "{stdout}");
     match ffprobe_frames(&run.join("video.avi")) {
         Some(n) => assert_eq!(n, v.frames_in_file, "ffprobe reads another count"),
         None => println!("ffprobe not available: the player check is skipped"),
     }
     // Opened again: recovered, not recovered twice, nothing damaged.
     let (again, _) = common::ok(&["inspect", run.to_str().unwrap()]);
-    assert!(again.contains("recovered (the recording was cut short)"), "{again}");
+    assert!(
+        again.contains("recovered (the recording was cut short)"),
+        "{again}"
+    );
     assert!(!again.contains("DAMAGED"), "{again}");
     let _ = std::fs::remove_dir_all(&root);
 }
@@ -208,7 +214,11 @@ fn an_overloaded_camera_is_a_warning_and_no_sync_claim() {
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
-    let run = String::from_utf8_lossy(&out.stdout).lines().last().unwrap().to_string();
+    let run = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .last()
+        .unwrap()
+        .to_string();
     let m = RunMeta::load(Path::new(&run)).unwrap();
     println!("{:?}\n{}", m.warnings, m.sync.reason);
     assert!(
@@ -218,6 +228,10 @@ fn an_overloaded_camera_is_a_warning_and_no_sync_claim() {
     );
     assert!(err.contains("warning: the camera dropped"), "{err}");
     assert!(!m.sync.verified, "{:?}", m.sync);
-    assert!(m.sync.reason.contains("gaps of dropped frames"), "{}", m.sync.reason);
+    assert!(
+        m.sync.reason.contains("gaps of dropped frames"),
+        "{}",
+        m.sync.reason
+    );
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -599,11 +599,7 @@ pub fn open_run(dir: &Path) -> Result<(RunMeta, OpenState), RunError> {
         .push("the recording was cut short (the recorder stopped unexpectedly); recovered from the stream files".into());
     match super::imu::recover(dir, true) {
         Ok(Some(s)) => {
-            let words = format!(
-                "{} IMU files: {}",
-                s.sensors.len(),
-                s.events.join("; ")
-            );
+            let words = format!("{} IMU files: {}", s.sensors.len(), s.events.join("; "));
             if let Some(r) = meta.recovery.as_mut() {
                 r.imu = Some(words);
             }

@@ -199,9 +199,11 @@ pub fn read_frame_list(path: &Path) -> Result<FrameList, StoreError> {
             Some(row) => out.rows.push(row),
             // No newline after it: the row a crash cut short.
             None if last => out.dropped_partial_line = true,
-            None => out
-                .damaged
-                .add(i, line.len(), &format!("bad row '{}'", safe_excerpt(line, 40))),
+            None => out.damaged.add(
+                i,
+                line.len(),
+                &format!("bad row '{}'", safe_excerpt(line, 40)),
+            ),
         }
     }
     Ok(out)
@@ -623,7 +625,8 @@ impl DamagedLines {
         self.bytes += raw_len as u64 + 1;
         self.first_line.get_or_insert(line);
         if self.first.len() < Self::KEPT {
-            self.first.push(format!("line {line}: {}", safe_excerpt(reason, 80)));
+            self.first
+                .push(format!("line {line}: {}", safe_excerpt(reason, 80)));
         }
     }
 
@@ -636,9 +639,7 @@ impl DamagedLines {
 /// an ESC sequence) escaped so that a message can be printed safely.
 pub fn safe_excerpt(text: &str, max: usize) -> String {
     let mut out = String::new();
-    let mut n = 0;
-    let mut chars = text.chars();
-    for c in chars.by_ref() {
+    for (n, c) in text.chars().enumerate() {
         if n >= max {
             out.push('…');
             break;
@@ -648,7 +649,6 @@ pub fn safe_excerpt(text: &str, max: usize) -> String {
         } else {
             out.push(c);
         }
-        n += 1;
     }
     out
 }

@@ -26,10 +26,7 @@ pub fn check_run_files(dir: &Path, meta: &RunMeta) -> Vec<String> {
             Ok(_) => match DaqTable::read(&dir.join(DAQ_FILE), true) {
                 Err(e) => out.push(format!("{DAQ_FILE} cannot be read: {e}")),
                 Ok(t) => {
-                    let recorded = meta
-                        .recovery
-                        .as_ref()
-                        .map_or(0, |r| r.damaged_lines.count);
+                    let recorded = meta.recovery.as_ref().map_or(0, |r| r.damaged_lines.count);
                     if t.damaged.count > recorded {
                         out.push(format!(
                             "{DAQ_FILE} has {} damaged lines (first {})",

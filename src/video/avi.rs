@@ -433,7 +433,11 @@ pub fn repair_index(path: &Path) -> Result<IndexRepair, AviError> {
         .frames
         .last()
         .map_or(movi_data, |&(at, len)| at + len as u64 + (len as u64 & 1));
-    let mut f = File::options().read(true).write(true).open(path).map_err(io)?;
+    let mut f = File::options()
+        .read(true)
+        .write(true)
+        .open(path)
+        .map_err(io)?;
     let file_len = f.metadata().map_err(io)?.len();
     let mut head = vec![0u8; r.movi_fourcc.min(1 << 16) as usize];
     f.read_exact(&mut head).map_err(io)?;
