@@ -228,10 +228,6 @@ fn an_overloaded_camera_is_a_warning_and_no_sync_claim() {
     );
     assert!(err.contains("warning: the camera dropped"), "{err}");
     assert!(!m.sync.verified, "{:?}", m.sync);
-    assert!(
-        m.sync.reason.contains("gaps of dropped frames"),
-        "{}",
-        m.sync.reason
-    );
+    assert!(m.sync.reason.contains("dropped"), "{}", m.sync.reason);
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -1661,7 +1661,9 @@ pub fn input_from_run_with(
             in_file.min(listed)
         ));
     }
-    let n = in_file.min(listed) as usize;
+    // A row's own frame number is the AVI index (a skipped damaged row
+    // must not shift the frames after it onto other times).
+    let in_file = in_file as usize;
     let (v0, v1) = (signals.t_s[0], signals.t_s[signals.t_s.len() - 1]);
     let tracker = o.tracker.clone().unwrap_or_else(|| TrackerSettings {
         elbow_ratio: o
@@ -1673,7 +1675,8 @@ pub fn input_from_run_with(
     let t_track = Instant::now();
     // The frames inside the velocity record, at mid-exposure on the DAQ clock.
     let mut todo: Vec<(usize, f64)> = Vec::new();
-    for (i, row) in frame_rows.iter().enumerate().take(n) {
+    for row in frame_rows.iter().filter(|r| r.0 < in_file) {
+        let i = row.0;
         let t = row.2 - offset_s - 0.5 / fps;
         if t < v0 || t > v1 || todo.last().is_some_and(|&(_, p)| t <= p) {
             continue;

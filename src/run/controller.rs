@@ -477,7 +477,14 @@ fn check_video(dir: &Path, meta: &mut RunMeta, sig: &Signals, recovering: bool) 
             return;
         }
     };
-    let n = reader.frame_count().min(frames.len());
+    // Row i must be frame i: after a damaged row (skipped) the positions
+    // shift, so the check uses the frames up to it.
+    let in_order = frames
+        .iter()
+        .enumerate()
+        .take_while(|(i, r)| r.0 == *i)
+        .count();
+    let n = reader.frame_count().min(in_order);
     info.frames = n as u64;
     info.frames_in_file = reader.frame_count() as u64;
     info.width = reader.width;
@@ -530,6 +537,17 @@ fn check_video(dir: &Path, meta: &mut RunMeta, sig: &Signals, recovering: bool) 
     info.led_correlation = c.correlation;
     info.led_pairs = c.pairs.clone();
     meta.sync = c.sync;
+    if meta.sync.verified && expected > 0 && info.dropped * 5 > expected {
+        // An edge between frames that far apart cannot be timed to a
+        // fraction of a frame (a 240 fps overload dropping 2283 of 2470
+        // frames was once "verified" at 4.82 ± 13.69 ms; normal runs give
+        // 37.2 ± 0.5 ms).
+        meta.sync.verified = false;
+        meta.sync.reason = format!(
+            "sync not verified: the camera dropped {} of {expected} frames (over 20 %): LED edges cannot be timed",
+            info.dropped
+        );
+    }
 }
 
 /// Computes and stores a mean window for a saved run.

@@ -5,7 +5,7 @@
 use crate::analysis::stats;
 use crate::recorder::{VIDEO_FILE, VIDEO_FRAMES_FILE};
 use crate::run::controller::open_run;
-use crate::run::store::{RunMeta, SIGNALS_FILE, Signals, read_video_frames};
+use crate::run::store::{RunMeta, SIGNALS_FILE, Signals, read_frame_list};
 use crate::video::image::RgbImage;
 use crossbeam_channel::{Receiver, Sender, bounded, unbounded};
 use eframe::egui;
@@ -280,10 +280,17 @@ pub fn load_run(dir: &Path) -> Result<RunData, String> {
     } else {
         0.0
     };
-    let (video, frame_t) = match read_video_frames(&dir.join(VIDEO_FRAMES_FILE), true) {
-        Ok(f) if dir.join(VIDEO_FILE).exists() => (
+    // Frame i is row i: a recovered list with damaged rows plays up to the
+    // first of them (the solver maps the rest by their frame numbers).
+    let (video, frame_t) = match read_frame_list(&dir.join(VIDEO_FRAMES_FILE)) {
+        Ok(l) if dir.join(VIDEO_FILE).exists() => (
             Some(dir.join(VIDEO_FILE)),
-            f.iter().map(|r| r.2 - sync_offset_s).collect(),
+            l.rows
+                .iter()
+                .enumerate()
+                .take_while(|(i, r)| r.0 == *i)
+                .map(|(_, r)| r.2 - sync_offset_s)
+                .collect(),
         ),
         _ => (None, Vec::new()),
     };

@@ -240,10 +240,9 @@ pub fn check_series(
     let frame_t_s = &frame_t_s[..n];
     let block = settings.block_px.max(4);
     let mut dts: Vec<f64> = frame_t_s.windows(2).map(|w| w[1] - w[0]).collect();
-    // The frame period from the short intervals: the median would take a
-    // dropped frame's gap for the period once half the frames are lost.
-    dts.sort_by(f64::total_cmp);
-    let period = dts[dts.len() / 10];
+    // (Past half the frames lost, the median is a gap: the recorder judges
+    // that case from the camera's own numbering.)
+    let period = median(&mut dts);
     let gaps = dts.iter().filter(|&&d| d > 1.5 * period).count();
     if gaps * 5 > dts.len() {
         // An edge between two frames that far apart cannot be timed to a
