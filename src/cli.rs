@@ -764,6 +764,9 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
         }
         OpenState::Recovered => "recovered (the recording was cut short)".into(),
         OpenState::Recording => "still recording (another poolside holds it)".into(),
+        OpenState::RecoveredReadOnly => {
+            "RECOVERED in memory only: the recording was cut short and the folder is read-only; nothing was written".into()
+        }
     };
     say!("  status        {status}");
     if let Some(c) = &meta.cut {

@@ -278,9 +278,14 @@ impl RunController {
 
 fn index_in_db(session: &SessionDir, dir: &Path, meta: &RunMeta) {
     let db = session.data_root().join(DB_FILE);
-    if let Err(e) = Database::open(&db).and_then(|d| d.index_run(&session.path, dir, meta)) {
+    match Database::open(&db).and_then(|d| d.index_run(&session.path, dir, meta).map(|_| d)) {
+        Ok(d) => {
+            if let Some(w) = d.rebuilt {
+                eprintln!("warning: {w}");
+            }
+        }
         // The folder is the truth; a database failure must not lose a run.
-        eprintln!("warning: could not index the run in {}: {e}", db.display());
+        Err(e) => eprintln!("warning: could not index the run in {}: {e}", db.display()),
     }
 }
 
@@ -502,6 +507,9 @@ pub enum OpenState {
     Recovered,
     /// A live recorder holds it.
     Recording,
+    /// Was cut short, and rebuilt in memory only: its folder is
+    /// read-only, so nothing was written.
+    RecoveredReadOnly,
 }
 
 /// Opens a run folder; a run left in `recording` with no live recorder (the
@@ -514,10 +522,15 @@ pub fn open_run(dir: &Path) -> Result<(RunMeta, OpenState), RunError> {
         RunStatus::Recording => {}
     }
     let lock_path = dir.join(LOCK_FILE);
-    if let Ok(f) = File::options().write(true).open(&lock_path)
+    // flock needs no write access: a read-only folder still tells a live
+    // recorder (writing through another mount) from a dead one.
+    if let Ok(f) = File::open(&lock_path)
         && f.try_lock().is_err()
     {
         return Ok((meta, OpenState::Recording));
+    }
+    if !writable(dir) {
+        return recover_without_writing(dir, meta);
     }
     finish_run(dir, &mut meta, true)?;
     meta.status = RunStatus::Recovered;
@@ -525,13 +538,66 @@ pub fn open_run(dir: &Path) -> Result<(RunMeta, OpenState), RunError> {
         .push("the recording was cut short (the recorder stopped unexpectedly); recovered from the stream files".into());
     meta.save(dir)?;
     let _ = std::fs::remove_file(&lock_path);
-    if let Some(session) = dir.parent() {
+    if let Some(session) = super::db::absolute_path(dir).parent() {
         let s = SessionDir {
             path: session.to_path_buf(),
         };
         index_in_db(&s, dir, &meta);
     }
     Ok((meta, OpenState::RecoveredNow))
+}
+
+/// Whether this process may create files in `dir`: asks the kernel
+/// (`access`, which also answers for a read-only mount or an immutable
+/// folder, for root too) without writing anything.
+fn writable(dir: &Path) -> bool {
+    use std::os::unix::ffi::OsStrExt;
+    let Ok(c) = std::ffi::CString::new(dir.as_os_str().as_bytes()) else {
+        return false;
+    };
+    // SAFETY: `c` is a valid NUL-terminated path for the call's duration.
+    unsafe { libc::access(c.as_ptr(), libc::W_OK) == 0 }
+}
+
+/// Recovers a cut-short run whose folder cannot be written: the run is
+/// derived in a scratch folder (links to the run's files, in the temp
+/// folder, removed after) and returned, nothing in the run folder or the
+/// index changes, and a warning says so.
+fn recover_without_writing(
+    dir: &Path,
+    mut meta: RunMeta,
+) -> Result<(RunMeta, OpenState), RunError> {
+    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let scratch = std::env::temp_dir().join(format!(
+        "poolside-recover-{}-{}",
+        std::process::id(),
+        NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+    ));
+    let cannot = |e: std::io::Error| {
+        RunError::Data(format!(
+            "{}: the run was cut short and needs recovery, but its folder is read-only and no scratch folder could be made at {}: {e}",
+            dir.display(),
+            scratch.display()
+        ))
+    };
+    std::fs::create_dir(&scratch).map_err(cannot)?;
+    let result = (|| {
+        let src = super::db::absolute_path(dir);
+        for e in std::fs::read_dir(&src).map_err(|e| StoreError::io(&src, e))? {
+            let e = e.map_err(|e| StoreError::io(&src, e))?;
+            let to = scratch.join(e.file_name());
+            std::os::unix::fs::symlink(e.path(), &to).map_err(|e| StoreError::io(&to, e))?;
+        }
+        finish_run(&scratch, &mut meta, true)
+    })();
+    let _ = std::fs::remove_dir_all(&scratch);
+    result?;
+    meta.status = RunStatus::Recovered;
+    meta.warnings.push(format!(
+        "the recording was cut short; recovered in memory only: {} is read-only, so nothing was written (run.json still says recording; open it where it can be written to keep the recovery)",
+        dir.display()
+    ));
+    Ok((meta, OpenState::RecoveredReadOnly))
 }
 
 /// A step of the calibration procedure the operator must carry out.

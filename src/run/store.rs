@@ -31,6 +31,9 @@ pub const SIGNALS_FILE: &str = "signals.csv";
 pub const RUN_FILE: &str = "run.json";
 pub const LOCK_FILE: &str = "run.lock";
 const COUNTER_FILE: &str = ".poolside-runs.json";
+/// Held (an OS lock) while a run number is taken, so that two recorders
+/// on one session never read the same counter.
+const COUNTER_LOCK_FILE: &str = ".poolside-runs.lock";
 
 pub const DAQ_HEADER: &str = "seq,device_s,arrival_s,t_s,encoder_counts,force1_counts,force2_counts,force3_counts,led,line_m,force1_n,force2_n,force3_n,a0_counts,a1_counts,a2_counts,a3_counts,a4_counts,a5_counts,a6_counts,a7_counts";
 pub const SIGNALS_HEADER: &str =
@@ -348,6 +351,71 @@ pub fn validate_athlete_id(id: &str) -> Result<(), StoreError> {
     Ok(())
 }
 
+/// A session name is one folder name under the data root: not empty, not
+/// `.` or `..` (which would put the session, and the index beside it,
+/// somewhere else), no path separator, no control character.
+pub fn validate_session_name(name: &str) -> Result<(), StoreError> {
+    let why = if name.is_empty() {
+        Some("is empty")
+    } else if name == "." || name == ".." {
+        Some("names no folder of its own")
+    } else if name.contains(['/', '\\']) {
+        Some("contains a path separator")
+    } else if name.chars().any(char::is_control) {
+        Some("contains a control character")
+    } else if name.len() > 200 {
+        Some("is longer than 200 bytes")
+    } else {
+        None
+    };
+    match why {
+        Some(why) => Err(StoreError::Invalid(format!(
+            "session name '{}' {why}: a session is one folder name, e.g. 2026-12-14_pool",
+            name.escape_debug()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// The session name a session path ends in, checked as
+/// [`validate_session_name`] (`..`, `.`, `/` and the like name no session).
+pub fn session_name_of(path: &Path) -> Result<String, StoreError> {
+    let shown = path.display().to_string();
+    match path.components().next_back() {
+        Some(std::path::Component::Normal(n)) => {
+            let name = n.to_str().ok_or_else(|| {
+                StoreError::Invalid(format!(
+                    "session folder '{}': the name is not valid Unicode",
+                    shown.escape_debug()
+                ))
+            })?;
+            validate_session_name(name)?;
+            Ok(name.to_string())
+        }
+        _ => Err(StoreError::Invalid(format!(
+            "session folder '{}' does not end in a session name (e.g. 2026-12-14_pool)",
+            shown.escape_debug()
+        ))),
+    }
+}
+
+/// Orders run folder names (`YYYY-Month-DD_Athlete_ID_NNN`) by date, then
+/// run number as a number (so `_1000` follows `_999`); other names after
+/// them, by name.
+pub fn run_order_key(name: &str) -> (bool, Option<(chrono::NaiveDate, u64)>, String) {
+    let parsed = (|| {
+        let (date, rest) = name.split_once('_')?;
+        let mut p = date.splitn(3, '-');
+        let y: i32 = p.next()?.parse().ok()?;
+        let month = p.next()?;
+        let m = MONTHS.iter().position(|&m| m == month)? as u32 + 1;
+        let d: u32 = p.next()?.parse().ok()?;
+        let n: u64 = rest.rsplit('_').next()?.parse().ok()?;
+        Some((chrono::NaiveDate::from_ymd_opt(y, m, d)?, n))
+    })();
+    (parsed.is_none(), parsed, name.to_string())
+}
+
 #[derive(Debug, Clone)]
 pub struct SessionDir {
     pub path: PathBuf,
@@ -362,12 +430,14 @@ struct Counter {
 }
 
 impl SessionDir {
-    /// Opens a session folder, creating it if needed.
+    /// Opens a session folder, creating it if needed; refuses a path that
+    /// does not end in a valid session name.
     pub fn open_or_create(path: &Path) -> Result<Self, StoreError> {
-        std::fs::create_dir_all(path).map_err(|e| StoreError::io(path, e))?;
-        Ok(Self {
-            path: path.to_path_buf(),
-        })
+        session_name_of(path)?;
+        // Without its `.` components (`x/.` is `x`).
+        let path: PathBuf = path.components().collect();
+        std::fs::create_dir_all(&path).map_err(|e| StoreError::io(&path, e))?;
+        Ok(Self { path })
     }
 
     pub fn name(&self) -> String {
@@ -386,6 +456,9 @@ impl SessionDir {
     /// Creates the next run folder. Numbers increase per day across all
     /// athletes, are never reused (a counter file remembers deleted ones)
     /// and a folder is never overwritten (`create_dir` fails if it exists).
+    /// An OS lock on the session's counter lock file makes the whole step
+    /// one at a time across processes; past the largest number the day's
+    /// runs are refused, never wrapped.
     pub fn create_run_folder(
         &self,
         athlete_id: &str,
@@ -393,6 +466,14 @@ impl SessionDir {
     ) -> Result<(PathBuf, u32), StoreError> {
         validate_athlete_id(athlete_id)?;
         let day = run_date(date);
+        let lock_path = self.path.join(COUNTER_LOCK_FILE);
+        let lock = OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock_path)
+            .map_err(|e| StoreError::io(&lock_path, e))?;
+        lock.lock().map_err(|e| StoreError::io(&lock_path, e))?;
         let counter_path = self.path.join(COUNTER_FILE);
         let mut counter: Counter = std::fs::read(&counter_path)
             .ok()
@@ -411,7 +492,13 @@ impl SessionDir {
             }
         }
         loop {
-            n += 1;
+            n = n.checked_add(1).ok_or_else(|| {
+                StoreError::Invalid(format!(
+                    "{}: run numbers for {day} have reached the largest ({}); record into a new session folder",
+                    self.path.display(),
+                    u32::MAX
+                ))
+            })?;
             let dir = self.path.join(format!("{day}_Athlete_{athlete_id}_{n:03}"));
             match std::fs::create_dir(&dir) {
                 Ok(()) => {
@@ -427,7 +514,7 @@ impl SessionDir {
         }
     }
 
-    /// Run folders in this session, oldest first.
+    /// Run folders in this session, oldest first (by date and number).
     pub fn runs(&self) -> Vec<PathBuf> {
         let mut v: Vec<PathBuf> = std::fs::read_dir(&self.path)
             .into_iter()
@@ -436,7 +523,9 @@ impl SessionDir {
             .map(|e| e.path())
             .filter(|p| p.join(RUN_FILE).exists())
             .collect();
-        v.sort();
+        v.sort_by_cached_key(|p| {
+            run_order_key(&p.file_name().unwrap_or_default().to_string_lossy())
+        });
         v
     }
 }
@@ -764,6 +853,109 @@ mod tests {
         let next_day = day.succ_opt().unwrap();
         assert_eq!(s.create_run_folder("A1", next_day).unwrap().1, 1);
         assert!(s.create_run_folder("../evil", day).is_err());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn session_names_that_name_no_folder_of_their_own_are_refused() {
+        for bad in ["", ".", "..", "a/b", "a\\b", "x\u{1b}[2Jy", "tab\there"] {
+            let e = validate_session_name(bad).unwrap_err().to_string();
+            assert!(e.starts_with("session name '"), "{bad:?}: {e}");
+            assert!(!e.contains('\u{1b}'), "the message itself is safe: {e:?}");
+        }
+        validate_session_name("2026-12-14_pool ünï").unwrap();
+        let d = tmp("session-names");
+        let inner = d.join("inner");
+        for p in [
+            inner.join(".."),
+            inner.join("x/.."),
+            PathBuf::from("."),
+            PathBuf::from(".."),
+            PathBuf::from("/"),
+            PathBuf::new(),
+        ] {
+            let e = SessionDir::open_or_create(&p).unwrap_err().to_string();
+            assert!(e.contains("session"), "{p:?}: {e}");
+        }
+        assert!(
+            !d.join("inner").exists(),
+            "a refused session makes no folder"
+        );
+        // A trailing `/.` still names the folder before it.
+        let s = SessionDir::open_or_create(&d.join("2026-12-14_x/.")).unwrap();
+        assert_eq!(s.name(), "2026-12-14_x");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn the_run_counter_refuses_at_its_largest_and_numbers_sort_as_numbers() {
+        let d = tmp("counter-max");
+        let s = SessionDir::open_or_create(&d.join("2026-12-14_max")).unwrap();
+        let day = chrono::NaiveDate::from_ymd_opt(2026, 12, 14).unwrap();
+        let counter = s.path.join(COUNTER_FILE);
+        let at = |n: u32| {
+            std::fs::write(
+                &counter,
+                format!(
+                    r#"{{"schema":"poolside.run-counter","schema_version":1,"last":{{"2026-December-14":{n}}}}}"#
+                ),
+            )
+            .unwrap()
+        };
+        at(u32::MAX - 1);
+        let (dir, n) = s.create_run_folder("A1", day).unwrap();
+        assert_eq!(n, u32::MAX);
+        assert!(dir.ends_with("2026-December-14_Athlete_A1_4294967295"));
+        let before = std::fs::read(&counter).unwrap();
+        let e = s.create_run_folder("A1", day).unwrap_err().to_string();
+        assert!(
+            e.contains("largest (4294967295)") && e.contains("new session"),
+            "{e}"
+        );
+        assert_eq!(
+            std::fs::read(&counter).unwrap(),
+            before,
+            "the counter is kept"
+        );
+        assert!(!s.path.join("2026-December-14_Athlete_A1_000").exists());
+        assert_eq!(
+            std::fs::read_dir(&s.path)
+                .unwrap()
+                .flatten()
+                .filter(|e| e.path().is_dir())
+                .count(),
+            1
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+
+        // Past 999 the numbers keep their order; months sort by date.
+        at(997);
+        let mut made = Vec::new();
+        for _ in 0..4 {
+            made.push(s.create_run_folder("A1", day).unwrap().0);
+        }
+        let april = s
+            .create_run_folder("B2", chrono::NaiveDate::from_ymd_opt(2026, 4, 2).unwrap())
+            .unwrap()
+            .0;
+        for r in made.iter().chain([&april]) {
+            RunMeta::default().save(r).unwrap();
+        }
+        let names: Vec<String> = s
+            .runs()
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "2026-April-02_Athlete_B2_001",
+                "2026-December-14_Athlete_A1_998",
+                "2026-December-14_Athlete_A1_999",
+                "2026-December-14_Athlete_A1_1000",
+                "2026-December-14_Athlete_A1_1001",
+            ]
+        );
         std::fs::remove_dir_all(&d).unwrap();
     }
 

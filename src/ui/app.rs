@@ -169,6 +169,13 @@ impl App {
     pub fn start_rig(&mut self) {
         self.rig = None;
         self.live = None;
+        let name = self.settings.session_name.trim();
+        if !name.is_empty()
+            && let Err(e) = crate::run::store::validate_session_name(name)
+        {
+            self.error(e.to_string());
+            return;
+        }
         let ctx = self.ctx.clone();
         let cfg = RigConfig {
             simulate: self.settings.simulate,

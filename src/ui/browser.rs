@@ -51,9 +51,11 @@ pub fn scan(root: &Path) -> Vec<RunEntry> {
             }
         }
     }
-    out.sort_by(|a, b| {
-        (a.meta.created_wall.as_str(), a.meta.run_id.as_str())
-            .cmp(&(b.meta.created_wall.as_str(), b.meta.run_id.as_str()))
+    out.sort_by_cached_key(|e| {
+        (
+            e.meta.created_wall.clone(),
+            crate::run::store::run_order_key(&e.meta.run_id),
+        )
     });
     out
 }

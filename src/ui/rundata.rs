@@ -272,6 +272,12 @@ pub fn load_run(dir: &Path) -> Result<RunData, String> {
         crate::run::controller::OpenState::Recording => {
             return Err(format!("{}: still recording", dir.display()));
         }
+        crate::run::controller::OpenState::RecoveredReadOnly => {
+            return Err(format!(
+                "{}: this run was cut short and its folder is read-only, so it was not recovered here (nothing was written); open a writable copy of the folder",
+                dir.display()
+            ));
+        }
         crate::run::controller::OpenState::Complete => None,
     };
     let sig = Signals::read(&dir.join(SIGNALS_FILE)).map_err(|e| e.to_string())?;
