@@ -179,6 +179,7 @@ fn read_only_runs_are_inspected_and_recovered_without_writing() {
             .unwrap_or(0)
     };
     let in_memory = samples(&text);
+    println!("read-only recovery: {in_memory} samples, nothing written");
     assert!(in_memory > 1000, "about 3 s at 1 kHz recovered: {text}");
     assert!(
         before == snapshot(&root),
@@ -297,6 +298,15 @@ fn run_numbers_are_distinct_and_consecutive_across_processes() {
         );
     }
     numbers.sort();
+    let mut distinct = numbers.clone();
+    distinct.dedup();
+    println!(
+        "{procs} processes × {each}: {} numbers, {} distinct, {:?}–{:?}",
+        numbers.len(),
+        distinct.len(),
+        numbers.first(),
+        numbers.last()
+    );
     assert_eq!(numbers, (1..=(procs * each) as u32).collect::<Vec<_>>());
     let counter = std::fs::read_to_string(session.join(".poolside-runs.json")).unwrap();
     assert!(
@@ -331,6 +341,7 @@ fn run_numbers_are_distinct_and_consecutive_across_processes() {
         got.push(dir.rsplit('_').next().unwrap().parse::<u32>().unwrap());
     }
     got.sort();
+    println!("4 concurrent recorders took runs {got:?}");
     assert_eq!(got, [1, 2, 3, 4]);
     // The index holds all four with absolute folders.
     let db = poolside::run::db::Database::open(&root.join("poolside.sqlite")).unwrap();

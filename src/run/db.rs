@@ -789,6 +789,7 @@ mod tests {
         db.index_run(&d, &d.join("r1"), &meta("s", "r1")).unwrap();
         let waited = t0.elapsed().as_secs_f64();
         h.join().unwrap();
+        println!("lock held 1.0 s: the write waited {waited:.2} s and went through");
         assert!(
             waited >= 0.9,
             "the write went through a held lock ({waited} s)"
@@ -810,6 +811,7 @@ mod tests {
             .unwrap_err();
         let waited = t0.elapsed().as_secs_f64();
         h.join().unwrap();
+        println!("lock held 1.5 s, patience 2 × 0.2 s: refused after {waited:.2} s: {e}");
         assert!(
             e.contains("locked") && e.contains("waited 2 × 0.2 s"),
             "{e}"
@@ -853,6 +855,7 @@ mod tests {
 
         let db = Database::open(&p).unwrap();
         let w = db.rebuilt.clone().expect("the rebuild is reported");
+        println!("{w}");
         assert!(w.contains("2 runs and 1 solves"), "{w}");
         assert!(w.contains("1 left out") && w.contains("A1_003"), "{w}");
         let rows = db.runs().unwrap();
