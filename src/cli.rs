@@ -814,6 +814,9 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
         }
         OpenState::Recovered => "recovered (the recording was cut short)".into(),
         OpenState::Recording => "still recording (another poolside holds it)".into(),
+        OpenState::RecoveredReadOnly => {
+            "RECOVERED in memory only: the recording was cut short and the folder is read-only; nothing was written".into()
+        }
     };
     // Files deleted, emptied or cut after the run was closed.
     let damage = match state {
