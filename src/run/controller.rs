@@ -696,14 +696,14 @@ fn recover_without_writing(
     })();
     let _ = std::fs::remove_dir_all(&scratch);
     result?;
-    if let Ok(Some(s)) = super::imu::recover(dir, false) {
-        if let Some(r) = meta.recovery.as_mut() {
-            r.imu = Some(format!(
-                "{} IMU files (in memory): {}",
-                s.sensors.len(),
-                s.events.join("; ")
-            ));
-        }
+    if let Ok(Some(s)) = super::imu::recover(dir, false)
+        && let Some(r) = meta.recovery.as_mut()
+    {
+        r.imu = Some(format!(
+            "{} IMU files (in memory): {}",
+            s.sensors.len(),
+            s.events.join("; ")
+        ));
     }
     meta.status = RunStatus::Recovered;
     meta.warnings.push(format!(
