@@ -31,9 +31,6 @@ pub const SIGNALS_FILE: &str = "signals.csv";
 pub const RUN_FILE: &str = "run.json";
 pub const LOCK_FILE: &str = "run.lock";
 const COUNTER_FILE: &str = ".poolside-runs.json";
-/// Held (an OS lock) while a run number is taken, so that two recorders
-/// on one session never read the same counter.
-const COUNTER_LOCK_FILE: &str = ".poolside-runs.lock";
 
 pub const DAQ_HEADER: &str = "seq,device_s,arrival_s,t_s,encoder_counts,force1_counts,force2_counts,force3_counts,led,line_m,force1_n,force2_n,force3_n,a0_counts,a1_counts,a2_counts,a3_counts,a4_counts,a5_counts,a6_counts,a7_counts";
 pub const SIGNALS_HEADER: &str =
@@ -456,9 +453,9 @@ impl SessionDir {
     /// Creates the next run folder. Numbers increase per day across all
     /// athletes, are never reused (a counter file remembers deleted ones)
     /// and a folder is never overwritten (`create_dir` fails if it exists).
-    /// An OS lock on the session's counter lock file makes the whole step
-    /// one at a time across processes; past the largest number the day's
-    /// runs are refused, never wrapped.
+    /// An OS lock on the session folder makes the whole step one at a time
+    /// across processes; past the largest number the day's runs are
+    /// refused, never wrapped.
     pub fn create_run_folder(
         &self,
         athlete_id: &str,
@@ -466,14 +463,11 @@ impl SessionDir {
     ) -> Result<(PathBuf, u32), StoreError> {
         validate_athlete_id(athlete_id)?;
         let day = run_date(date);
-        let lock_path = self.path.join(COUNTER_LOCK_FILE);
-        let lock = OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&lock_path)
-            .map_err(|e| StoreError::io(&lock_path, e))?;
-        lock.lock().map_err(|e| StoreError::io(&lock_path, e))?;
+        // The folder itself is locked (flock takes a directory's
+        // descriptor): no lock file to leave behind, and the counter file,
+        // replaced by rename, could not carry the lock.
+        let lock = File::open(&self.path).map_err(|e| StoreError::io(&self.path, e))?;
+        lock.lock().map_err(|e| StoreError::io(&self.path, e))?;
         let counter_path = self.path.join(COUNTER_FILE);
         let mut counter: Counter = std::fs::read(&counter_path)
             .ok()
