@@ -554,6 +554,12 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
             .as_ref()
             .and_then(|s| serde_json::to_value(&s.config).ok()),
     };
+    let imu_count = a.imus.len() + if a.simulate && a.sim_imus { 4 } else { 0 };
+    let figures = ctl.station.stream_figures(a.rate as f64, imu_count);
+    let needs = crate::run::disk::RunNeeds::estimate(&figures, a.duration);
+    if let Some(w) = crate::run::disk::space_warning(&a.session, &needs) {
+        eprintln!("warning: {w}");
+    }
     let dir = ctl.start_recording(&setup).map_err(|e| e.to_string())?;
     eprintln!("recording: {}", dir.display());
     // --- IMUs (issue 4): their own readers and files in the run folder.
@@ -582,8 +588,15 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
         eprintln!("warning: SIGINT/SIGTERM not caught ({e}): a signal kills the recording");
     }
     let mut stopped_by: Option<(i32, f64)> = None;
+    let mut write_failure = None;
     while start.elapsed().as_secs_f64() < a.duration {
         let t = start.elapsed().as_secs_f64();
+        if let Some(f) = crate::run::disk::poll_failure(&ctl.station, imu_recorder.as_ref()) {
+            let seen_s = ctl.station.clock.now_s();
+            eprintln!("{}", crate::run::disk::failure_line(&f, seen_s));
+            write_failure = Some(f);
+            break;
+        }
         if let Some(sig) = crate::run::signals::received() {
             eprintln!(
                 "{} at {t:.2} s: stopping the run",
@@ -631,7 +644,17 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
         std::thread::sleep(Duration::from_millis(5));
     }
     ctl.station.set_led(false);
-    crate::run::imu::stop_for_record(imu_recorder);
+    if let Some(f) = crate::run::imu::stop_for_record(imu_recorder)
+        && write_failure.is_none()
+    {
+        // Refused as the IMUs closed: the run is cut there too.
+        eprintln!(
+            "{}",
+            crate::run::disk::failure_line(&f, ctl.station.clock.now_s())
+        );
+        ctl.station.report_failure(f.clone());
+        write_failure = Some(f);
+    }
     drop(imu_sims);
     let dir = ctl.stop().map_err(|e| e.to_string())?;
     ctl.reset().map_err(|e| e.to_string())?;
@@ -645,6 +668,18 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
     }
     drop(ctl);
     drop(sim);
+    // A write that failed at Stop itself is in run.json.
+    let write_failure =
+        write_failure.or_else(|| RunMeta::load(&dir).ok().and_then(|m| m.write_failure));
+    if let Some(f) = write_failure {
+        println!("{}", dir.display());
+        return Err(format!(
+            "the recording was cut by a write error ({}: {}); what was written is saved and the run marked cut: {}",
+            f.file,
+            f.error,
+            dir.display()
+        ));
+    }
     if let Some((sig, t)) = stopped_by {
         let name = crate::run::signals::name(sig);
         RunMeta::mark_cut(&dir, t, &format!("signal: {name}")).map_err(|e| e.to_string())?;

@@ -131,6 +131,8 @@ impl RunController {
             .map_err(RunError::NotNow)?;
         let today = chrono::Local::now().date_naive();
         let (dir, number) = self.session.create_run_folder(&setup.athlete_id, today)?;
+        // A start that fails (a full disk) leaves no folder behind.
+        let unless_started = super::disk::RemoveUnlessKept::new(&dir);
         let lock_path = dir.join(LOCK_FILE);
         let lock = File::create(&lock_path).map_err(|e| StoreError::io(&lock_path, e))?;
         lock.lock().map_err(|e| StoreError::io(&lock_path, e))?;
@@ -168,6 +170,7 @@ impl RunController {
         meta.save(&dir)?;
         let stats_before = self.station.daq_stats();
         self.station.begin_run(&dir)?;
+        unless_started.keep();
         self.station.note("run_started", &meta.run_id);
         self.active = Some(ActiveRun {
             dir: dir.clone(),
@@ -205,7 +208,20 @@ impl RunController {
         } = active;
         meta.stopped_s = Some(stopped_s);
         meta.duration_s = stopped_s - meta.started_s;
-        if let Some(e) = &stream.write_error {
+        if let Some(f) = &stream.write_failure {
+            if !super::disk::holds_data(&dir) {
+                drop(lock);
+                let _ = std::fs::remove_dir_all(&dir);
+                self.step(RunAction::Stop)?;
+                return Err(RunError::Data(format!(
+                    "{}: nothing was recorded; the empty run folder {} was removed",
+                    f.reason(),
+                    dir.display()
+                )));
+            }
+            super::disk::mark_failed(&mut meta, f);
+        }
+        if let Some(e) = stream.write_error.as_ref().filter(|_| stream.write_failure.is_none()) {
             meta.warnings
                 .push(format!("writing the stream failed: {e}"));
         }
@@ -241,7 +257,15 @@ impl RunController {
                 ..Default::default()
             });
         }
-        finish_run(&dir, &mut meta, false)?;
+        match finish_run(&dir, &mut meta, false) {
+            // A cut run is saved whatever could be derived from it.
+            Err(e) if stream.write_failure.is_some() => meta
+                .warnings
+                .push(format!("the signals could not be derived: {e}")),
+            r => {
+                r?;
+            }
+        }
         meta.status = RunStatus::Complete;
         meta.save(&dir)?;
         index_in_db(&self.session, &dir, &meta);
@@ -519,6 +543,8 @@ pub fn open_run(dir: &Path) -> Result<(RunMeta, OpenState), RunError> {
     {
         return Ok((meta, OpenState::Recording));
     }
+    // A crash leaves the recorder's reserve: its room is for what follows.
+    super::disk::remove_reserves(dir);
     finish_run(dir, &mut meta, true)?;
     meta.status = RunStatus::Recovered;
     meta.warnings

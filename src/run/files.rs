@@ -82,13 +82,21 @@ fn replace_via_temp(path: &Path, bytes: &[u8], durable: bool) -> Result<(), Stor
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let mut f = std::fs::File::create(&tmp).map_err(|e| StoreError::io(&tmp, e))?;
-    f.write_all(bytes).map_err(|e| StoreError::io(&tmp, e))?;
-    if durable {
-        f.sync_all().map_err(|e| StoreError::io(&tmp, e))?;
+    let written = std::fs::File::create(&tmp)
+        .and_then(|mut f| {
+            f.write_all(bytes)?;
+            if durable {
+                f.sync_all()?;
+            }
+            Ok(())
+        })
+        .map_err(|e| StoreError::io(path, e))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| StoreError::io(path, e)));
+    if let Err(e) = written {
+        // A full disk must not leave a half-written temp file behind.
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
     }
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(|e| StoreError::io(path, e))?;
     if durable && let Ok(d) = std::fs::File::open(dir) {
         let _ = d.sync_all();
     }
@@ -141,4 +149,33 @@ pub fn read_json<T: DeserializeOwned>(
         });
     }
     serde_json::from_slice(&bytes).map_err(bad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_replace_leaves_no_temp_file_and_the_old_file_whole() {
+        let d = std::env::temp_dir().join(format!("poolside-files-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("run.json");
+        write_atomic(&p, b"old").unwrap();
+        // A directory where the file should go: the rename fails after
+        // the temp file was written.
+        let blocked = d.join("blocked");
+        std::fs::create_dir_all(blocked.join("inside")).unwrap();
+        let e = write_replace(&blocked, b"new").unwrap_err().to_string();
+        assert!(e.contains("blocked"), "{e}");
+        let left: Vec<String> = std::fs::read_dir(&d)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains(".tmp-"))
+            .collect();
+        assert!(left.is_empty(), "temp files left: {left:?}");
+        assert_eq!(std::fs::read(&p).unwrap(), b"old");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 }

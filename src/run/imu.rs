@@ -6,6 +6,10 @@
 //! (per sensor: rate, packets, losses, clock fit) for `run.json` and
 //! `poolside inspect`.
 
+use super::disk::{
+    ANGLES_ROW_BYTES, IMU_RESERVE_FILE, RESERVE_BASE_BYTES, Reserve, SinkOpener, WriteAlarm,
+    WriteFailure,
+};
 use super::files::{StoreError, write_atomic, write_json_atomic};
 use super::store::StreamWriter;
 use crate::acquisition::AcqError;
@@ -192,11 +196,19 @@ fn csv_row(s: &ImuSample, q: crate::analysis::orientation::Quat) -> String {
     r
 }
 
+/// Where the IMU writer thread writes and whom it tells of a failed write.
+struct WriterSeam {
+    clock: SessionClock,
+    alarm: WriteAlarm,
+    open: SinkOpener,
+}
+
 fn writer_loop(
     run_dir: PathBuf,
     events: Receiver<ImuEvent>,
     filter: FilterSettings,
     live: SharedImuLive,
+    seam: WriterSeam,
 ) -> WriterOutcome {
     let mut out = WriterOutcome {
         tracks: BTreeMap::new(),
@@ -212,6 +224,12 @@ fn writer_loop(
         first: None,
         n: 0,
     };
+    // Room for imu_angles.csv and imu.json at Stop, grown with the run.
+    let mut reserve = Reserve::create(&run_dir, IMU_RESERVE_FILE);
+    let started_s = seam.clock.now_s();
+    let mut samples = 0u64;
+    // A write failed: every IMU file stops there (the run is cut).
+    let mut cut = false;
     // Ends when every reader has stopped and dropped its sender.
     for e in events.iter() {
         match e {
@@ -232,9 +250,19 @@ fn writer_loop(
                         header.push_str(",raw_");
                         header.push_str(c);
                     }
-                    match StreamWriter::create(&path, &header) {
+                    match StreamWriter::create_with(&path, &header, &seam.open) {
                         Ok(w) => t.writer = Some(w),
-                        Err(e) => out.errors.push(e.to_string()),
+                        Err(e) => {
+                            out.errors.push(e.to_string());
+                            if let StoreError::Io { source, .. } = &e
+                                && !cut
+                            {
+                                cut = true;
+                                let mut f = WriteFailure::from_io(&path, source, seam.clock.now_s());
+                                f.reported_s = seam.clock.now_s();
+                                seam.alarm.raise(f);
+                            }
+                        }
                     }
                 }
             }
@@ -264,12 +292,43 @@ fn writer_loop(
                         v.pop_front();
                     }
                 }
+                if cut {
+                    continue;
+                }
                 let row = csv_row(&s, q);
                 if let Some(w) = t.writer.as_mut()
                     && let Err(e) = w.row(&row)
                 {
+                    let at_s = seam.clock.now_s();
                     out.errors.push(e.to_string());
-                    t.writer = None;
+                    let Some(a) = w.failure() else {
+                        t.writer = None;
+                        continue;
+                    };
+                    let mut f = WriteFailure::new(w.path(), a, 1, at_s);
+                    f.reported_s = seam.clock.now_s();
+                    out.errors.push(f.kept_text());
+                    seam.alarm.raise(f);
+                    cut = true;
+                    // The other files keep what they hold, and stop.
+                    for t in out.tracks.values_mut() {
+                        if let Some(w) = t.writer.as_mut() {
+                            if w.failure().is_none() {
+                                let _ = w.flush();
+                            }
+                            w.abandon();
+                        }
+                    }
+                    continue;
+                }
+                samples += 1;
+                if samples.is_multiple_of(512)
+                    && let Some(r) = reserve.as_mut()
+                {
+                    let run_s = seam.clock.now_s() - started_s;
+                    r.ensure(
+                        RESERVE_BASE_BYTES + (run_s * 200.0) as u64 * ANGLES_ROW_BYTES,
+                    );
                 }
             }
             ImuEvent::Disconnected {
@@ -290,11 +349,29 @@ fn writer_loop(
         }
     }
     for t in out.tracks.values_mut() {
-        if let Some(w) = t.writer.take()
-            && let Err(e) = w.finish()
-        {
+        let Some(mut w) = t.writer.take() else {
+            continue;
+        };
+        if cut {
+            w.abandon();
+            continue;
+        }
+        // The last rows go to disk here: a refusal now cuts the run too.
+        if let Err(e) = w.flush() {
+            out.errors.push(e.to_string());
+            if let Some(a) = w.failure() {
+                let mut f = WriteFailure::new(w.path(), a, 1, seam.clock.now_s());
+                f.reported_s = seam.clock.now_s();
+                out.errors.push(f.kept_text());
+                seam.alarm.raise(f);
+            }
+            cut = true;
+        } else if let Err(e) = w.finish() {
             out.errors.push(e.to_string());
         }
+    }
+    if let Some(mut r) = reserve.take() {
+        r.release();
     }
     out
 }
@@ -307,6 +384,8 @@ pub struct ImuRecorder {
     writer: Option<JoinHandle<WriterOutcome>>,
     /// The live traces (for the UI).
     pub live: SharedImuLive,
+    /// Raised at the first failed write of an IMU file.
+    pub alarm: WriteAlarm,
 }
 
 impl ImuRecorder {
@@ -324,9 +403,15 @@ impl ImuRecorder {
         let filter = options.filter;
         let live: SharedImuLive = Default::default();
         let l = live.clone();
+        let alarm = WriteAlarm::default();
+        let seam = WriterSeam {
+            clock,
+            alarm: alarm.clone(),
+            open: super::disk::file_opener(),
+        };
         let writer = std::thread::Builder::new()
             .name("imu-recorder".into())
-            .spawn(move || writer_loop(dir, rx, filter, l))
+            .spawn(move || writer_loop(dir, rx, filter, l, seam))
             .map_err(|e| AcqError::Thread(e.to_string()))?;
         let mut readers = Vec::new();
         for s in sensors {
@@ -365,6 +450,7 @@ impl ImuRecorder {
             readers,
             writer: Some(writer),
             live,
+            alarm,
         })
     }
 
@@ -607,9 +693,11 @@ pub fn start_for_record(
     }
 }
 
-/// For `poolside record`: stops the IMUs and says what they gave.
-pub fn stop_for_record(rec: Option<ImuRecorder>) {
-    let Some(r) = rec else { return };
+/// For `poolside record`: stops the IMUs and says what they gave; returns
+/// the first write failure of their files, if any.
+pub fn stop_for_record(rec: Option<ImuRecorder>) -> Option<WriteFailure> {
+    let r = rec?;
+    let alarm = r.alarm.clone();
     match r.stop() {
         Ok(s) => {
             for x in &s.sensors {
@@ -623,5 +711,91 @@ pub fn stop_for_record(rec: Option<ImuRecorder>) {
             }
         }
         Err(e) => eprintln!("IMU files: {e}"),
+    }
+    alarm.get()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::acquisition::shimmer::ImuDeviceInfo;
+    use crate::run::disk::FaultyDisk;
+
+    /// Two IMU files on a disk that takes 60 kB: the first refused row
+    /// raises the IMU alarm, both files stop at whole rows, and the
+    /// summary's write errors say what was kept.
+    #[test]
+    fn a_refused_imu_row_raises_the_alarm_and_keeps_whole_rows() {
+        let dir = std::env::temp_dir().join(format!("poolside-imu-disk-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let disk = FaultyDisk::new(60_000);
+        let clock = SessionClock::start();
+        let alarm = WriteAlarm::default();
+        let (tx, rx) = crossbeam_channel::bounded(1 << 16);
+        let seam = WriterSeam {
+            clock,
+            alarm: alarm.clone(),
+            open: disk.opener(),
+        };
+        let d = dir.clone();
+        let writer = std::thread::spawn(move || {
+            writer_loop(d, rx, FilterSettings::default(), Default::default(), seam)
+        });
+        let segments = [ImuSegment::Shank, ImuSegment::Thigh];
+        for segment in segments {
+            tx.send(ImuEvent::Connected {
+                segment,
+                at_s: 0.0,
+                device: ImuDeviceInfo {
+                    firmware: "test".into(),
+                    rate_hz: 512.0,
+                    sampling_ticks: 64,
+                    channels: vec!["accel_ln_x".into()],
+                    config_bytes: [0; 4],
+                    gyro_range_dps: 500,
+                    accel_wr_range_g: 2,
+                },
+            })
+            .unwrap();
+        }
+        for i in 0..2000u64 {
+            if i % 20 == 0 {
+                // Paced, so the flush by time writes during the stream.
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            for segment in segments {
+                tx.send(ImuEvent::Sample(ImuSample {
+                    segment,
+                    device_ticks: i * 64,
+                    device_s: i as f64 / 512.0,
+                    arrival_s: i as f64 / 512.0,
+                    t_s: i as f64 / 512.0,
+                    raw: vec![i as i32],
+                    units: KinematicSample {
+                        accel_ln_m_s2: Some([0.1, 0.2, 9.8]),
+                        gyro_rad_s: Some([0.01, 0.02, 0.03]),
+                        ..Default::default()
+                    },
+                }))
+                .unwrap();
+            }
+        }
+        drop(tx);
+        let out = writer.join().unwrap();
+        let f = alarm.get().expect("the IMU alarm");
+        assert!(f.no_space && f.file.starts_with("imu_"), "{f:?}");
+        assert!(out.errors.iter().any(|e| e.contains("kept")), "{:?}", out.errors);
+        for segment in segments {
+            let text = std::fs::read_to_string(dir.join(imu_file_name(segment))).unwrap();
+            assert!(text.ends_with('\n'));
+            let fields = text.lines().next().unwrap().split(',').count();
+            assert!(text.lines().all(|l| l.split(',').count() == fields));
+            if f.file == imu_file_name(segment) {
+                assert_eq!(text.lines().count() as u64, f.rows_kept + 1);
+            }
+        }
+        assert!(!dir.join(crate::run::disk::IMU_RESERVE_FILE).exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

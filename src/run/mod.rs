@@ -3,6 +3,7 @@
 pub mod calibration;
 pub mod controller;
 pub mod db;
+pub mod disk;
 pub mod files;
 pub mod imu;
 pub mod signals;

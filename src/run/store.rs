@@ -18,8 +18,8 @@ use super::files::{StoreError, read_json, write_json_atomic};
 use crate::acquisition::daq::{DaqReaderStats, DaqSample};
 use crate::protocol::daq::MAX_ANALOG;
 use serde::{Deserialize, Serialize};
-use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::fs::File;
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -247,6 +247,9 @@ pub struct RunMeta {
     /// (e.g. `signal: SIGTERM`), at `at_s` of the run.
     pub cut: Option<StreamCut>,
     pub warnings: Vec<String>,
+    /// The write that failed and cut the run (disk full, I/O error).
+    #[serde(default)]
+    pub write_failure: Option<super::disk::WriteFailure>,
 }
 
 impl Default for RunMeta {
@@ -279,6 +282,7 @@ impl Default for RunMeta {
             recovery: None,
             cut: None,
             warnings: Vec::new(),
+            write_failure: None,
         }
     }
 }
@@ -418,7 +422,11 @@ impl SessionDir {
                     counter.schema = "poolside.run-counter".into();
                     counter.schema_version = 1;
                     counter.last.insert(day, n);
-                    write_json_atomic(&counter_path, &counter)?;
+                    // A full disk refusing the counter leaves no empty folder.
+                    write_json_atomic(&counter_path, &counter)
+                        .inspect_err(|_| {
+                            let _ = std::fs::remove_dir(&dir);
+                        })?;
                     return Ok((dir, n));
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
@@ -442,9 +450,10 @@ impl SessionDir {
 }
 
 /// Appends CSV rows and flushes on a time budget, so a crash loses at most
-/// the last `flush_every` of data while the disk sees few writes.
+/// the last `flush_every` of data while the disk sees few writes. A failed
+/// write cuts the file back to its last whole row (see [`super::disk`]).
 pub struct StreamWriter {
-    out: BufWriter<File>,
+    out: super::disk::Appender,
     path: PathBuf,
     last_flush: Instant,
     flush_every: Duration,
@@ -453,27 +462,38 @@ pub struct StreamWriter {
 
 impl StreamWriter {
     pub fn create(path: &Path, header: &str) -> Result<Self, StoreError> {
-        let f = OpenOptions::new()
-            .create_new(true)
-            .write(true)
-            .open(path)
-            .map_err(|e| StoreError::io(path, e))?;
+        Self::create_with(path, header, &super::disk::file_opener())
+    }
+
+    /// As [`StreamWriter::create`], the file opened by `open` (the tests'
+    /// faulty disk, or a real file).
+    pub fn create_with(
+        path: &Path,
+        header: &str,
+        open: &super::disk::SinkOpener,
+    ) -> Result<Self, StoreError> {
+        let f = open(path).map_err(|e| StoreError::io(path, e))?;
         let mut w = Self {
-            out: BufWriter::with_capacity(256 * 1024, f),
+            out: super::disk::Appender::new(f, 256 * 1024),
             path: path.to_path_buf(),
             last_flush: Instant::now(),
             flush_every: Duration::from_millis(50),
             rows: 0,
         };
-        writeln!(w.out, "{header}").map_err(|e| StoreError::io(path, e))?;
+        w.out
+            .push(&[header.as_bytes(), b"\n"])
+            .map_err(|e| StoreError::io(path, e))?;
         w.flush()?;
         Ok(w)
     }
 
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     pub fn row(&mut self, line: &str) -> Result<(), StoreError> {
         self.out
-            .write_all(line.as_bytes())
-            .and_then(|_| self.out.write_all(b"\n"))
+            .push(&[line.as_bytes(), b"\n"])
             .map_err(|e| StoreError::io(&self.path, e))?;
         self.rows += 1;
         if self.last_flush.elapsed() >= self.flush_every {
@@ -487,11 +507,20 @@ impl StreamWriter {
         self.out.flush().map_err(|e| StoreError::io(&self.path, e))
     }
 
+    /// Set once a write failed: what the file kept and lost.
+    pub fn failure(&self) -> Option<&super::disk::AppendFailure> {
+        self.out.failure()
+    }
+
+    /// Stops writing without flushing (the run was cut earlier).
+    pub fn abandon(&mut self) {
+        self.out.abandon();
+    }
+
     /// Flush and fsync: used at Stop.
     pub fn finish(mut self) -> Result<(), StoreError> {
         self.flush()?;
         self.out
-            .get_ref()
             .sync_all()
             .map_err(|e| StoreError::io(&self.path, e))
     }

@@ -94,6 +94,9 @@ pub struct App {
     /// The recording IMUs' live traces.
     pub imu_live: Option<crate::run::imu::SharedImuLive>,
     pub digitiser: super::digitiser::DigitiserState,
+    /// A write failed in the last run (the banner on the operator screen,
+    /// until the next run starts).
+    pub write_failure: Option<crate::run::disk::WriteFailure>,
     ctx: egui::Context,
 }
 
@@ -134,6 +137,7 @@ impl App {
             signal_run_saved: false,
             imu_live: None,
             digitiser: Default::default(),
+            write_failure: None,
             ctx: ctx.clone(),
         };
         if start_rig {
@@ -285,6 +289,7 @@ impl App {
                 RigEvent::CountdownEnds(t) => self.countdown_until = Some(t),
                 RigEvent::Recording(dir) => {
                     self.recording_since = Some(Instant::now());
+                    self.write_failure = None;
                     self.info(format!("recording into {}", dir.display()));
                 }
                 RigEvent::Stopped(dir) => {
@@ -329,6 +334,13 @@ impl App {
                 RigEvent::CalOutcome(o) => {
                     self.info(o.verification.message());
                     self.calib.on_outcome(*o);
+                }
+                RigEvent::WriteFailed(f) => {
+                    self.error(format!(
+                        "write failed: {}: {}; the run was stopped and saved as cut",
+                        f.file, f.error
+                    ));
+                    self.write_failure = Some(*f);
                 }
                 RigEvent::CalFailed(e) => {
                     self.error(format!("calibration: {e}"));

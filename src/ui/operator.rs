@@ -396,6 +396,47 @@ fn run_form(ui: &mut egui::Ui, app: &mut App) {
     ui.label(format!("Session: {}", app.settings.session_dir().display()));
 }
 
+/// A failed write in the last run (red, until the next run starts), and
+/// before a run a disk with less room than a run needs (orange).
+fn disk_banners(ui: &mut egui::Ui, app: &mut App) {
+    if let Some(f) = &app.write_failure {
+        let text = format!(
+            "WRITE FAILED: {}: {} at {:.2} s. The run was stopped and saved as cut; everything written before is kept ({}). Free space or change the data folder before the next run.",
+            f.file,
+            f.error,
+            f.at_s,
+            f.kept_text()
+        );
+        egui::Frame::new()
+            .fill(egui::Color32::from_rgb(255, 215, 215))
+            .inner_margin(6.0)
+            .show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.colored_label(
+                        egui::Color32::from_rgb(160, 0, 0),
+                        egui::RichText::new(text).strong(),
+                    );
+                    if ui.button("Dismiss").clicked() {
+                        app.write_failure = None;
+                    }
+                });
+            });
+    }
+    if app.run_state != RunState::Recording
+        && let Some(w) = &app.status.disk_warning
+    {
+        egui::Frame::new()
+            .fill(egui::Color32::from_rgb(255, 235, 200))
+            .inner_margin(6.0)
+            .show(ui, |ui| {
+                ui.colored_label(
+                    egui::Color32::from_rgb(150, 70, 0),
+                    format!("Disk space: {w}"),
+                );
+            });
+    }
+}
+
 pub fn show(ui: &mut egui::Ui, app: &mut App) {
     egui::Panel::left("operator-left")
         .resizable(true)
@@ -409,6 +450,7 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
             });
         });
     egui::CentralPanel::default().show(ui, |ui| {
+        disk_banners(ui, app);
         buttons_row(ui, app);
         ui.separator();
         if matches!(

@@ -88,6 +88,8 @@ pub struct DeviceStatus {
     /// Per IMU while recording: segment, connected, rate (Hz), packets,
     /// lost packets, clock-fit residual (ms).
     pub imus: Vec<ImuStatus>,
+    /// The session's disk has less free space than a run needs.
+    pub disk_warning: Option<String>,
 }
 
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -119,6 +121,8 @@ pub enum RigEvent {
     CalStep(CalibrationStep),
     CalOutcome(Box<CalibrationOutcome>),
     CalFailed(String),
+    /// A write failed while recording: the run was stopped and saved cut.
+    WriteFailed(Box<crate::run::disk::WriteFailure>),
 }
 
 pub struct Rig {
@@ -340,6 +344,15 @@ impl Worker {
     /// Auto LED flashes and the once-a-second device status.
     fn tick(&mut self) {
         let now = Instant::now();
+        if self.ctl.state() == RunState::Recording
+            && let Some(f) = crate::run::disk::poll_failure(&self.ctl.station, self.imu.as_ref())
+        {
+            // Nothing more can be written: stop now, keeping what was.
+            self.out.send(RigEvent::WriteFailed(Box::new(f)));
+            self.stop();
+            self.state();
+            return;
+        }
         if self.ctl.state() == RunState::Recording && self.auto_led {
             let due = *self
                 .next_led_toggle
@@ -407,6 +420,12 @@ impl Worker {
                 .as_ref()
                 .map(|d| format!("{} serial {} firmware {}", d.board, d.serial, d.firmware));
         }
+        let imus = if self.sim.is_some() { 4 } else { 0 };
+        // The rate measured over the last second (the configured one).
+        let figures = self.ctl.station.stream_figures(s.daq_rate_hz, imus);
+        let needs =
+            crate::run::disk::RunNeeds::estimate(&figures, crate::run::disk::APP_RUN_ESTIMATE_S);
+        s.disk_warning = crate::run::disk::space_warning(&self.ctl.session.path, &needs);
         if let Some(imu) = &self.imu {
             s.imus = imu
                 .snapshot()
@@ -548,7 +567,13 @@ impl Worker {
 
     fn stop_imus(&mut self) {
         if self.imu.is_some() || !self.imu_sims.is_empty() {
-            crate::run::imu::stop_for_record(self.imu.take());
+            if let Some(f) = crate::run::imu::stop_for_record(self.imu.take())
+                && self.ctl.station.write_failure().is_none()
+            {
+                // Refused as the IMUs closed: the run is cut there too.
+                self.ctl.station.report_failure(f.clone());
+                self.out.send(RigEvent::WriteFailed(Box::new(f)));
+            }
             self.imu_sims.clear();
             self.out.send(RigEvent::ImuLive(None));
         }

@@ -8,7 +8,7 @@
 //! sizes; the reader then walks the chunks and keeps every whole frame.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -34,7 +34,7 @@ const AVIF_HASINDEX: u32 = 0x10;
 const AVIIF_KEYFRAME: u32 = 0x10;
 
 pub struct AviWriter {
-    out: BufWriter<File>,
+    out: crate::run::disk::Appender,
     path: PathBuf,
     width: u32,
     height: u32,
@@ -59,17 +59,34 @@ impl AviWriter {
         fps_num: u32,
         fps_den: u32,
     ) -> Result<Self, AviError> {
+        Self::create_with(
+            path,
+            width,
+            height,
+            fps_num,
+            fps_den,
+            &crate::run::disk::file_opener(),
+        )
+    }
+
+    /// As [`AviWriter::create`], the file opened by `open`. A frame is a
+    /// whole record: a failed write leaves the file at its last whole
+    /// frame, which the reader's scan recovers.
+    pub fn create_with(
+        path: &Path,
+        width: u32,
+        height: u32,
+        fps_num: u32,
+        fps_den: u32,
+        open: &crate::run::disk::SinkOpener,
+    ) -> Result<Self, AviError> {
         let io = |e| AviError::Io {
             path: path.to_path_buf(),
             source: e,
         };
-        let f = File::options()
-            .write(true)
-            .create_new(true)
-            .open(path)
-            .map_err(io)?;
+        let f = open(path).map_err(io)?;
         let mut w = Self {
-            out: BufWriter::with_capacity(1 << 20, f),
+            out: crate::run::disk::Appender::new(f, 1 << 20),
             path: path.to_path_buf(),
             width,
             height,
@@ -81,7 +98,7 @@ impl AviWriter {
             max_frame: 0,
         };
         let header = w.header(0, 0, 0);
-        w.out.write_all(&header).map_err(io)?;
+        w.out.push(&[&header]).map_err(io)?;
         w.pos = header.len() as u64;
         // 'movi' fourcc sits 4 bytes before the end of the header.
         w.movi_start = w.pos - 4;
@@ -185,12 +202,10 @@ impl AviWriter {
             source: e,
         };
         let offset = (self.pos - self.movi_start) as u32;
-        self.out.write_all(b"00dc").map_err(io)?;
-        self.out.write_all(&le32(len)).map_err(io)?;
-        self.out.write_all(jpeg).map_err(io)?;
-        if padded != len {
-            self.out.write_all(&[0]).map_err(io)?;
-        }
+        let pad: &[u8] = if padded != len { &[0] } else { &[] };
+        self.out
+            .push(&[b"00dc", &le32(len), jpeg, pad])
+            .map_err(io)?;
         self.pos += 8 + padded as u64;
         self.index.push((offset, len));
         self.max_frame = self.max_frame.max(len);
@@ -202,6 +217,22 @@ impl AviWriter {
             path: self.path.clone(),
             source: e,
         })
+    }
+
+    /// Whole frames on disk (after a failed write: those kept).
+    pub fn frames_on_disk(&self) -> u64 {
+        self.out.committed_records.saturating_sub(1)
+    }
+
+    /// Set once a write failed: what the file kept and lost.
+    pub fn failure(&self) -> Option<&crate::run::disk::AppendFailure> {
+        self.out.failure()
+    }
+
+    /// Stops writing without flushing or indexing (the run was cut
+    /// earlier); the reader's scan recovers the frames on disk.
+    pub fn abandon(&mut self) {
+        self.out.abandon();
     }
 
     /// Writes the index and patches the header's sizes and counts.
@@ -219,15 +250,13 @@ impl AviWriter {
             idx.extend_from_slice(&le32(off));
             idx.extend_from_slice(&le32(len));
         }
-        self.out.write_all(&idx).map_err(|e| io(&self.path, e))?;
+        self.out.push(&[&idx]).map_err(|e| io(&self.path, e))?;
+        self.out.flush().map_err(|e| io(&self.path, e))?;
         let movi_size = (self.pos - self.movi_start) as u32;
         let riff_size = (self.pos + idx.len() as u64 - 8) as u32;
         let header = self.header(riff_size, self.index.len() as u32, movi_size);
         let path = self.path.clone();
-        let mut f = self
-            .out
-            .into_inner()
-            .map_err(|e| io(&path, e.into_error()))?;
+        let f = self.out.sink_mut();
         f.seek(SeekFrom::Start(0)).map_err(|e| io(&path, e))?;
         f.write_all(&header).map_err(|e| io(&path, e))?;
         f.sync_all().map_err(|e| io(&path, e))?;
