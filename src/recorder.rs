@@ -105,8 +105,8 @@ pub const VIDEO_FRAMES_HEADER: &str = "frame,camera_index,t_s";
 
 enum RecCmd {
     Begin {
-        daq: StreamWriter,
-        events: StreamWriter,
+        daq: Box<StreamWriter>,
+        events: Box<StreamWriter>,
         /// Opens the run's other stream files.
         open: SinkOpener,
         dir: std::path::PathBuf,
@@ -309,8 +309,8 @@ impl Station {
         self.alarm.clear();
         self.rec_tx
             .send(RecCmd::Begin {
-                daq,
-                events,
+                daq: Box::new(daq),
+                events: Box::new(events),
                 open: self.opener.clone(),
                 dir: run_dir.to_path_buf(),
                 from_s: self.clock.now_s(),
@@ -462,13 +462,7 @@ impl Recorder {
     /// A write to `path` failed: the first failure of the run raises the
     /// alarm at once, then the other streams are flushed (what they hold
     /// is older than the failure) and every stream stops.
-    fn failed(
-        &mut self,
-        path: &Path,
-        f: Option<AppendFailure>,
-        header_records: u64,
-        error: &str,
-    ) {
+    fn failed(&mut self, path: &Path, f: Option<AppendFailure>, header_records: u64, error: &str) {
         let at_s = self.clock.now_s();
         let failure = match f {
             Some(a) => WriteFailure::new(path, &a, header_records, at_s),
@@ -515,7 +509,12 @@ impl Recorder {
             if w.failure().is_none()
                 && let Err(e) = w.flush()
             {
-                also.push((w.path().to_path_buf(), w.failure().cloned(), 1, e.to_string()));
+                also.push((
+                    w.path().to_path_buf(),
+                    w.failure().cloned(),
+                    1,
+                    e.to_string(),
+                ));
             }
             w.abandon();
         }
@@ -923,8 +922,8 @@ impl Recorder {
                 from_s,
             } => {
                 self.opener = open;
-                self.daq = Some(daq);
-                self.events = Some(events);
+                self.daq = Some(*daq);
+                self.events = Some(*events);
                 self.stream = RunStream::default();
                 self.cut = false;
                 self.reserve = Reserve::create(&dir, crate::run::disk::RESERVE_FILE);
@@ -1023,9 +1022,13 @@ mod tests {
         let thread = std::thread::spawn(move || rec.run(ev_rx, cam_rx, cmd_rx));
         cmd_tx
             .send(RecCmd::Begin {
-                daq: StreamWriter::create_with(&dir.join(DAQ_FILE), DAQ_HEADER, &open).unwrap(),
-                events: StreamWriter::create_with(&dir.join(EVENTS_FILE), EVENTS_HEADER, &open)
-                    .unwrap(),
+                daq: Box::new(
+                    StreamWriter::create_with(&dir.join(DAQ_FILE), DAQ_HEADER, &open).unwrap(),
+                ),
+                events: Box::new(
+                    StreamWriter::create_with(&dir.join(EVENTS_FILE), EVENTS_HEADER, &open)
+                        .unwrap(),
+                ),
                 open: open.clone(),
                 dir: dir.clone(),
                 from_s: 0.0,
@@ -1050,13 +1053,15 @@ mod tests {
             if seq.is_multiple_of(20) {
                 let i = (seq / 20) as u64;
                 cam_tx
-                    .send(CameraEvent::Frame(crate::acquisition::camera::CameraFrame {
-                        index: i,
-                        t_s: t,
-                        jpeg: Arc::new(frame(i)),
-                        width: 64,
-                        height: 48,
-                    }))
+                    .send(CameraEvent::Frame(
+                        crate::acquisition::camera::CameraFrame {
+                            index: i,
+                            t_s: t,
+                            jpeg: Arc::new(frame(i)),
+                            width: 64,
+                            height: 48,
+                        },
+                    ))
                     .unwrap();
             }
             seq += 1;

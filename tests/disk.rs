@@ -170,7 +170,11 @@ fn a_disk_that_fills_cuts_the_run_at_once_and_keeps_every_whole_row() {
     assert!(f.reported_s - f.at_s < 0.1, "{f:?}");
     assert_eq!(f.file, "daq.csv");
     assert!(f.no_space);
-    assert!(f.error.starts_with("no space left on device"), "{}", f.error);
+    assert!(
+        f.error.starts_with("no space left on device"),
+        "{}",
+        f.error
+    );
     // Nothing more goes to the disk once the run is cut.
     let daq = dir.join("daq.csv");
     let len = std::fs::metadata(&daq).unwrap().len();
@@ -185,8 +189,14 @@ fn a_disk_that_fills_cuts_the_run_at_once_and_keeps_every_whole_row() {
         cut.reason,
         "write error: daq.csv: no space left on device (os error 28)"
     );
-    assert!(cut.at_s > 0.5 && cut.at_s < meta.duration_s + 0.01, "{cut:?}");
-    let wf = meta.write_failure.clone().expect("write_failure in run.json");
+    assert!(
+        cut.at_s > 0.5 && cut.at_s < meta.duration_s + 0.01,
+        "{cut:?}"
+    );
+    let wf = meta
+        .write_failure
+        .clone()
+        .expect("write_failure in run.json");
     let table = DaqTable::read(&daq, false).expect("every row whole");
     assert!(table.len() > 500, "{} rows", table.len());
     assert_eq!(wf.rows_kept, table.len() as u64);
@@ -246,6 +256,11 @@ fn a_full_filesystem_cuts_a_command_line_recording() {
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     println!("{stderr}");
+    println!(
+        "record --duration 20 on 4 MiB: exit {:?} after {:.1} s",
+        out.status.code(),
+        took.as_secs_f64()
+    );
     assert!(!out.status.success(), "exit {:?}", out.status);
     assert!(took < Duration::from_secs(15), "took {took:?}");
     let warn = stderr
@@ -280,11 +295,19 @@ fn a_full_filesystem_cuts_a_command_line_recording() {
     let cut = meta.cut.clone().expect("cut");
     assert!(
         cut.reason.starts_with("write error: ")
-            && cut.reason.ends_with("no space left on device (os error 28)"),
+            && cut
+                .reason
+                .ends_with("no space left on device (os error 28)"),
         "{cut:?}"
     );
     let wf = meta.write_failure.clone().unwrap();
     assert!(line.contains(&wf.file));
+    println!(
+        "run cut at {:.2} s: {}; {} DAQ samples",
+        cut.at_s,
+        wf.kept_text(),
+        meta.daq.as_ref().unwrap().samples
+    );
     let table = DaqTable::read(&dir.join("daq.csv"), false).expect("daq.csv whole");
     assert!(table.len() > 200, "{} samples", table.len());
     assert_eq!(meta.daq.as_ref().unwrap().samples, table.len() as u64);
@@ -339,7 +362,11 @@ fn a_full_filesystem_before_the_run_leaves_nothing_behind() {
         last.starts_with("poolside: ") && last.contains("no space left on device"),
         "{last}"
     );
-    assert!(run_folders(&session).is_empty(), "{:?}", run_folders(&session));
+    assert!(
+        run_folders(&session).is_empty(),
+        "{:?}",
+        run_folders(&session)
+    );
     assert_nothing_left_behind(&fs.dir, &session);
 }
 
@@ -385,7 +412,9 @@ fn the_app_shows_the_failure_and_keeps_running() {
     wait(&mut h, "recording", 10.0, |a| {
         a.run_state == RunState::Recording
     });
-    wait(&mut h, "the write failure", 20.0, |a| a.write_failure.is_some());
+    wait(&mut h, "the write failure", 20.0, |a| {
+        a.write_failure.is_some()
+    });
     wait(&mut h, "the run stopped", 20.0, |a| {
         a.run_state == RunState::Stopped && a.busy.is_none()
     });
@@ -406,8 +435,20 @@ fn the_app_shows_the_failure_and_keeps_running() {
     );
     let dir = h.state().last_run.clone().expect("the saved run");
     let meta = RunMeta::load(&dir).unwrap();
-    assert!(meta.cut.unwrap().reason.contains(&f.file));
-    assert!(DaqTable::read(&dir.join("daq.csv"), false).unwrap().len() > 100);
+    let cut = meta.cut.unwrap();
+    assert!(cut.reason.contains(&f.file));
+    let rows = DaqTable::read(&dir.join("daq.csv"), false).unwrap().len();
+    assert!(rows > 100);
+    println!(
+        "app: {} at {:.3} s (reported {:.3} s); run cut at {:.2} s of {:.2} s, {rows} DAQ rows kept; {}",
+        f.error,
+        f.at_s,
+        f.reported_s,
+        cut.at_s,
+        meta.duration_s,
+        f.kept_text()
+    );
+    assert!(meta.duration_s - cut.at_s < 1.0, "stopped within a second");
     // Still running: Reset works, the banner stays until the next run.
     click(&mut h, "Reset");
     wait(&mut h, "idle", 5.0, |a| a.run_state == RunState::Idle);

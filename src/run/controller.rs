@@ -221,7 +221,11 @@ impl RunController {
             }
             super::disk::mark_failed(&mut meta, f);
         }
-        if let Some(e) = stream.write_error.as_ref().filter(|_| stream.write_failure.is_none()) {
+        if let Some(e) = stream
+            .write_error
+            .as_ref()
+            .filter(|_| stream.write_failure.is_none())
+        {
             meta.warnings
                 .push(format!("writing the stream failed: {e}"));
         }

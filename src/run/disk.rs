@@ -617,7 +617,10 @@ impl RunNeeds {
     }
 
     pub fn bytes_per_s(&self) -> f64 {
-        self.daq_bytes_per_s + self.video_bytes_per_s + self.imu_bytes_per_s + self.derived_bytes_per_s
+        self.daq_bytes_per_s
+            + self.video_bytes_per_s
+            + self.imu_bytes_per_s
+            + self.derived_bytes_per_s
     }
 
     /// The whole run, with the reserve files' base.
@@ -719,7 +722,11 @@ pub struct FaultyWriter<S> {
 
 impl<S: Sink> Write for FaultyWriter<S> {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        let mut left = self.disk.left.lock().map_err(|_| io::Error::other("poisoned"))?;
+        let mut left = self
+            .disk
+            .left
+            .lock()
+            .map_err(|_| io::Error::other("poisoned"))?;
         // Overwriting what is there costs nothing; growing costs bytes.
         let grow = (self.pos + buf.len() as u64).saturating_sub(self.end);
         let room = buf.len() as u64 - grow + grow.min(*left);
@@ -795,7 +802,11 @@ mod tests {
         assert_eq!(f.records_kept, 14);
         assert_eq!(f.records_lost, 7);
         assert_eq!(f.partial_bytes, 2);
-        assert!(f.message.starts_with("no space left on device"), "{}", f.message);
+        assert!(
+            f.message.starts_with("no space left on device"),
+            "{}",
+            f.message
+        );
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.ends_with("row 12\n"), "{text:?}");
         assert_eq!(text.lines().count(), 14);
@@ -819,7 +830,10 @@ mod tests {
         let f = WriteFailure::new(&p, a.failure().unwrap(), 0, 1.5);
         assert_eq!(e.raw_os_error(), Some(libc::EIO));
         assert!(!f.no_space);
-        assert_eq!(f.reason(), "write error: b.csv: input/output error (os error 5)");
+        assert_eq!(
+            f.reason(),
+            "write error: b.csv: input/output error (os error 5)"
+        );
         assert_eq!(std::fs::metadata(&p).unwrap().len(), 0);
         std::fs::remove_dir_all(&d).unwrap();
     }

@@ -258,7 +258,8 @@ fn writer_loop(
                                 && !cut
                             {
                                 cut = true;
-                                let mut f = WriteFailure::from_io(&path, source, seam.clock.now_s());
+                                let mut f =
+                                    WriteFailure::from_io(&path, source, seam.clock.now_s());
                                 f.reported_s = seam.clock.now_s();
                                 seam.alarm.raise(f);
                             }
@@ -326,9 +327,7 @@ fn writer_loop(
                     && let Some(r) = reserve.as_mut()
                 {
                     let run_s = seam.clock.now_s() - started_s;
-                    r.ensure(
-                        RESERVE_BASE_BYTES + (run_s * 200.0) as u64 * ANGLES_ROW_BYTES,
-                    );
+                    r.ensure(RESERVE_BASE_BYTES + (run_s * 200.0) as u64 * ANGLES_ROW_BYTES);
                 }
             }
             ImuEvent::Disconnected {
@@ -785,7 +784,11 @@ mod tests {
         let out = writer.join().unwrap();
         let f = alarm.get().expect("the IMU alarm");
         assert!(f.no_space && f.file.starts_with("imu_"), "{f:?}");
-        assert!(out.errors.iter().any(|e| e.contains("kept")), "{:?}", out.errors);
+        assert!(
+            out.errors.iter().any(|e| e.contains("kept")),
+            "{:?}",
+            out.errors
+        );
         for segment in segments {
             let text = std::fs::read_to_string(dir.join(imu_file_name(segment))).unwrap();
             assert!(text.ends_with('\n'));

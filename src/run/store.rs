@@ -423,10 +423,9 @@ impl SessionDir {
                     counter.schema_version = 1;
                     counter.last.insert(day, n);
                     // A full disk refusing the counter leaves no empty folder.
-                    write_json_atomic(&counter_path, &counter)
-                        .inspect_err(|_| {
-                            let _ = std::fs::remove_dir(&dir);
-                        })?;
+                    write_json_atomic(&counter_path, &counter).inspect_err(|_| {
+                        let _ = std::fs::remove_dir(&dir);
+                    })?;
                     return Ok((dir, n));
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
