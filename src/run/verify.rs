@@ -70,7 +70,7 @@ pub fn check_run_files(dir: &Path, meta: &RunMeta) -> Vec<String> {
                             r.frame_count()
                         ));
                     }
-                    if r.repaired && meta.recovery.is_none() {
+                    if r.repaired && !v.repaired {
                         out.push(format!(
                             "{VIDEO_FILE} has lost its index (cut short after the run was finished)"
                         ));
