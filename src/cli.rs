@@ -91,6 +91,13 @@ pub struct SimFaults {
     /// all film the same swimmer.
     #[arg(long, default_value = "forward")]
     pub dynamics: String,
+    /// A lie the simulated box tells with a valid CRC (repeatable):
+    /// KIND@AT_S=VALUE[xN], KIND timestamp (shift, s), force (block 1
+    /// counts), encoder (shift, counts) or sequence (shift), for N samples
+    /// from AT_S seconds after the simulator starts (no xN: from then on).
+    /// E.g. timestamp@3=-0.5x1, timestamp@3=+1000, force@3=2147483647x5.
+    #[arg(long = "content-fault", value_name = "KIND@AT_S=VALUE[xN]", value_parser = crate::sim::daq::ContentFault::parse)]
+    pub content_faults: Vec<crate::sim::daq::ContentFault>,
 }
 
 #[derive(Args, Debug)]
@@ -138,6 +145,12 @@ pub struct RecordArgs {
     /// sternum) with the calibration posture before the swimming.
     #[arg(long)]
     pub sim_imus: bool,
+    /// A requested device that fails (an IMU that cannot be opened or
+    /// drops out for good, a DAQ stream cut for good) is a warning in
+    /// run.json and, without this flag, a failing exit code once the run
+    /// is saved; with it the exit is 0 if all else went well.
+    #[arg(long)]
+    pub continue_without_failed_devices: bool,
     #[command(flatten)]
     pub camera: CameraArgs,
 }
@@ -417,6 +430,7 @@ pub fn sim_config(technique: Technique, seed: u64, f: &SimFaults) -> Result<DaqS
         drop_frame_rate: f.drop_rate,
         disconnect_after_s: f.disconnect_after,
         reconnect_after_s: f.reconnect_after,
+        content_faults: f.content_faults.clone(),
         ..Default::default()
     })
 }
@@ -446,6 +460,7 @@ fn demo(root: PathBuf, duration: f64) -> Result<(), String> {
         led_flashes: 8,
         imus: Vec::new(),
         sim_imus: false,
+        continue_without_failed_devices: false,
         camera: CameraArgs {
             fps: 50.0,
             width: 640,
@@ -462,6 +477,7 @@ fn demo(root: PathBuf, duration: f64) -> Result<(), String> {
             drift_ppm: 40.0,
             tow_force: 0.0,
             dynamics: "forward".into(),
+            content_faults: Vec::new(),
         },
     };
     let dir = record(&args)?;
@@ -557,7 +573,7 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
     let dir = ctl.start_recording(&setup).map_err(|e| e.to_string())?;
     eprintln!("recording: {}", dir.display());
     // --- IMUs (issue 4): their own readers and files in the run folder.
-    let (imu_recorder, imu_sims) = crate::run::imu::start_for_record(
+    let imus = crate::run::imu::start_imus(
         clock,
         &dir,
         &a.imus,
@@ -568,6 +584,15 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
         ),
         a.duration,
     );
+    for n in &imus.notes {
+        eprintln!("{n}");
+    }
+    let crate::run::imu::ImuStart {
+        recorder: imu_recorder,
+        sims: imu_sims,
+        failures: imu_failures,
+        ..
+    } = imus;
 
     // The automatic LED mode: flashes at random moments, not aligned to
     // anything, so the video check sees edges at every sub-frame phase.
@@ -631,10 +656,18 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
         std::thread::sleep(Duration::from_millis(5));
     }
     ctl.station.set_led(false);
-    crate::run::imu::stop_for_record(imu_recorder);
+    let (stopped, imu_lines) = crate::run::imu::stop_imus(imu_recorder);
+    for l in &imu_lines {
+        eprintln!("{l}");
+    }
+    let mut imu_counts = imu_failures;
+    imu_counts.extend(stopped);
     drop(imu_sims);
     let dir = ctl.stop().map_err(|e| e.to_string())?;
     ctl.reset().map_err(|e| e.to_string())?;
+    if !imu_counts.is_empty() {
+        crate::run::imu::note_in_run(&dir, &imu_counts).map_err(|e| e.to_string())?;
+    }
     if let Ok(m) = RunMeta::load(&dir) {
         eprintln!(
             "stopped: {} samples, mean velocity {} m/s, distance {} m",
@@ -653,6 +686,23 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
             "recording ended by {name} after {t:.2} s; the run is saved and marked cut: {}",
             dir.display()
         ));
+    }
+    let failed = RunMeta::load(&dir)
+        .map(|m| crate::run::imu::failed_devices(&m))
+        .unwrap_or_default();
+    if !failed.is_empty() {
+        for f in &failed {
+            eprintln!("device failed: {f}");
+        }
+        if !a.continue_without_failed_devices {
+            println!("{}", dir.display());
+            return Err(format!(
+                "{} requested device(s) failed ({}); the run is saved with the warning: {} (--continue-without-failed-devices accepts such a run)",
+                failed.len(),
+                failed.join("; "),
+                dir.display()
+            ));
+        }
     }
     Ok(dir)
 }
@@ -829,6 +879,18 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
             r.bad_headers,
             r.bytes_discarded,
             r.bad_messages
+        );
+        let p = &d.plausibility;
+        say!(
+            "  plausibility  {} samples flagged (left out of the signals): {} timestamp jumps ({} glitch samples), {} sequence jumps, {} encoder jumps ({} bridged), {} force counts beyond the ADC; {} clock segments",
+            p.flagged_samples,
+            p.timestamp_jumps,
+            p.timestamp_glitch_samples,
+            p.sequence_jumps,
+            p.encoder_jumps,
+            p.encoder_steps_bridged,
+            p.adc_out_of_range,
+            p.clock_segments
         );
         for (i, f) in r.clock_fits.iter().enumerate() {
             say!(

@@ -131,9 +131,22 @@ pub struct ClockFitReport {
 /// and ignores any number of delayed packets. The minimum transport latency
 /// cannot be seen from arrivals and stays inside the offset; the LED check
 /// measures what is left.
+/// Below this span of device time a fit keeps its prior slope (1, or the
+/// drift of the segment before a timestamp jump) and fits only the offset:
+/// over a short span the arrivals' jitter (ms) swamps any drift (tens of
+/// ppm), and a hull edge inside the first burst of arrivals has slope 0
+/// (seen: ~30 samples with the same session time after a restarted fit).
+pub const MIN_SLOPE_SPAN_S: f64 = 1.0;
+
 #[derive(Debug, Clone, Default)]
 pub struct ClockFit {
     origin: Option<(f64, f64)>,
+    /// Slope used until the fit spans [`MIN_SLOPE_SPAN_S`] (None: 1).
+    prior_slope: Option<f64>,
+    /// Lowest `arrival − prior_slope·device` seen, origin-relative.
+    prior_intercept: f64,
+    /// The origin is an anchor, intercept 0, not a packet.
+    anchored: bool,
     hull: Vec<(f64, f64)>,
     n: u64,
     sum_x: f64,
@@ -149,6 +162,36 @@ impl ClockFit {
         Self::default()
     }
 
+    /// A fit that starts from a known drift (a new segment of the same
+    /// device clock after a timestamp jump).
+    pub fn with_prior_drift_ppm(drift_ppm: f64) -> Self {
+        Self {
+            prior_slope: drift_ppm
+                .is_finite()
+                .then_some(1.0 + drift_ppm.clamp(-1e4, 1e4) * 1e-6),
+            ..Self::default()
+        }
+    }
+
+    /// As [`ClockFit::with_prior_drift_ppm`], anchored: `device_s` maps to
+    /// `session_s` (where the clock before the jump puts that sample) until
+    /// an arrival shows an earlier line. Without an anchor every sample of
+    /// the first burst of arrivals maps to the burst's arrival time.
+    pub fn anchored(drift_ppm: f64, device_s: f64, session_s: f64) -> Self {
+        let mut f = Self::with_prior_drift_ppm(drift_ppm);
+        if device_s.is_finite() && session_s.is_finite() {
+            f.origin = Some((device_s, session_s));
+            f.anchored = true;
+        }
+        f
+    }
+
+    /// The drift of the fitted line, once it spans enough to be measured.
+    pub fn measured_drift_ppm(&self) -> Option<f64> {
+        let (a, b) = (self.hull.first()?, self.hull.last()?);
+        (b.0 - a.0 >= MIN_SLOPE_SPAN_S).then(|| self.map().map(|m| m.drift_ppm))?
+    }
+
     pub fn packets(&self) -> u64 {
         self.n
     }
@@ -157,6 +200,10 @@ impl ClockFit {
     pub fn add(&mut self, device_s: f64, arrival_s: f64) {
         let (ox, oy) = *self.origin.get_or_insert((device_s, arrival_s));
         let p = (device_s - ox, arrival_s - oy);
+        let c = p.1 - self.prior_slope.unwrap_or(1.0) * p.0;
+        if (self.n == 0 && !self.anchored) || c < self.prior_intercept {
+            self.prior_intercept = c;
+        }
         self.n += 1;
         self.sum_x += p.0;
         self.sum_y += p.1;
@@ -191,8 +238,9 @@ impl ClockFit {
     /// The current line in the origin-relative frame: (intercept, slope).
     fn line(&self) -> Option<(f64, f64)> {
         let first = *self.hull.first()?;
-        if self.hull.len() == 1 {
-            return Some((first.1, 1.0));
+        let last = *self.hull.last()?;
+        if last.0 - first.0 < MIN_SLOPE_SPAN_S {
+            return Some((self.prior_intercept, self.prior_slope.unwrap_or(1.0)));
         }
         let mean_x = self.sum_x / self.n as f64;
         // The hull edge whose span contains the mean device time.
@@ -331,6 +379,38 @@ mod tests {
         let t = fit.to_session(19.0).unwrap();
         let truth = 19.0 * (1.0 - 12e-6) + 0.25;
         assert!((t - truth).abs() < 0.1e-3, "{}", t - truth);
+    }
+
+    /// Arrivals in 20 ms bursts (as a USB serial port delivers them): in the
+    /// first second the fit keeps slope 1, so no two samples share a time
+    /// (before: the first burst's flat hull edge gave ~30 the same time).
+    #[test]
+    fn a_young_fit_keeps_its_prior_slope() {
+        for prior in [None, Some(-35.0)] {
+            // Anchored where the clock before would put the first sample.
+            let mut fit = match prior {
+                None => ClockFit::new(),
+                Some(ppm) => ClockFit::anchored(ppm, 100.0, 7.0),
+            };
+            let mut last = f64::NEG_INFINITY;
+            for k in 0..3000u32 {
+                let device_s = 100.0 + k as f64 * 1e-3;
+                let arrival = 7.0 + 0.002 + ((k / 20) as f64 + 1.0) * 0.02;
+                fit.add(device_s, arrival);
+                let t = fit.to_session(device_s).unwrap();
+                // Unanchored, the first burst all maps to its arrival.
+                if prior.is_some() || k >= 20 {
+                    assert!(t > last, "sample {k}: {t} after {last}");
+                }
+                last = t;
+                if k < 900 && (prior.is_some() || k >= 20) {
+                    let slope = 1.0 + prior.unwrap_or(0.0) * 1e-6;
+                    let t0 = fit.to_session(100.0).unwrap();
+                    assert!((t - t0 - slope * (device_s - 100.0)).abs() < 1e-9);
+                }
+            }
+            assert!(fit.measured_drift_ppm().is_some());
+        }
     }
 
     #[test]

@@ -80,7 +80,15 @@ fn disconnect_mid_run_keeps_data_and_reports_the_cut() {
     let root = common::scratch("disconnect");
     let run = common::record(
         &root.join("2026-12-14_d"),
-        &["--duration", "20", "--disconnect-after", "8"],
+        // A DAQ that dies is a failing exit unless told to continue
+        // (tests/plausibility.rs checks the exit without the flag).
+        &[
+            "--duration",
+            "20",
+            "--disconnect-after",
+            "8",
+            "--continue-without-failed-devices",
+        ],
     );
     let meta = RunMeta::load(&run).unwrap();
     assert_eq!(meta.status, RunStatus::Complete);

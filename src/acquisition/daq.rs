@@ -5,6 +5,7 @@
 //! already sent is ever taken back: a pulled cable is an event, not a panic.
 
 use super::AcqError;
+use super::daq_checks::{DaqChecker, DaqLimits, Observation, StepEvent, reason};
 use crate::clock::{ClockFit, ClockFitReport, SessionClock, Unwrapper};
 use crate::protocol::daq::{
     Command, DecoderStats, DeviceMessage, FrameDecoder, Ident, MAX_ANALOG, MAX_FRAME, RawFrame,
@@ -61,6 +62,9 @@ pub struct DaqSample {
     pub analog: [i16; MAX_ANALOG],
     pub line_m: f64,
     pub force_n: [f64; 3],
+    /// Plausibility flags ([`reason`] bits; 0: good). Flagged samples are
+    /// recorded as received and left out of everything derived.
+    pub flags: u8,
 }
 
 /// Counts kept by the reader; saved with the run.
@@ -83,6 +87,13 @@ pub struct DaqReaderStats {
     /// One fit per continuous device clock (a reset starts a new one).
     pub clock_fits: Vec<ClockFitReport>,
     pub device: Option<DeviceInfo>,
+    /// Samples the plausibility checks flagged while streaming (the run's
+    /// own figures are `DaqRunInfo::plausibility`, from its `daq.csv`).
+    #[serde(default)]
+    pub flagged_samples: u64,
+    /// Device-time jumps that started a new clock segment.
+    #[serde(default)]
+    pub timestamp_jumps: u64,
 }
 
 impl DaqReaderStats {
@@ -112,6 +123,8 @@ impl DaqReaderStats {
                 .collect(),
             clock_fits: self.clock_fits.last().cloned().into_iter().collect(),
             device: self.device.clone(),
+            flagged_samples: self.flagged_samples.saturating_sub(earlier.flagged_samples),
+            timestamp_jumps: self.timestamp_jumps.saturating_sub(earlier.timestamp_jumps),
         }
     }
 }
@@ -367,9 +380,16 @@ struct ReaderLoop {
     control: Receiver<DaqControl>,
     stats: DaqReaderStats,
     fit: ClockFit,
+    /// Segment of `fit`, and the segment before a timestamp jump with its
+    /// fit (resumed if the jump was a glitch).
+    fit_segment: u32,
+    resumable: Option<(u32, ClockFit)>,
+    /// Frame number and device time of the last sample in `fit`.
+    fit_last: Option<(u32, f64)>,
+    checks: DaqChecker,
+    warned: WarnLimiter,
     unwrap: Unwrapper,
     last_seq: Option<u32>,
-    last_device_s: f64,
     after_outage: bool,
     base_decoder: DecoderStats,
     led: bool,
@@ -383,6 +403,11 @@ impl ReaderLoop {
         events: Sender<DaqEvent>,
         control: Receiver<DaqControl>,
     ) -> Self {
+        let checks = DaqChecker::new(DaqLimits::new(
+            f64::from(cfg.rate_hz),
+            24,
+            units.metres_per_count(),
+        ));
         Self {
             cfg,
             units,
@@ -391,9 +416,13 @@ impl ReaderLoop {
             control,
             stats: DaqReaderStats::default(),
             fit: ClockFit::new(),
+            fit_segment: 0,
+            resumable: None,
+            fit_last: None,
+            checks,
+            warned: WarnLimiter::default(),
             unwrap: Unwrapper::new(32),
             last_seq: None,
-            last_device_s: f64::NEG_INFINITY,
             after_outage: false,
             base_decoder: DecoderStats::default(),
             led: false,
@@ -408,6 +437,14 @@ impl ReaderLoop {
 
     fn connected(&mut self, ident: &Ident) {
         let device = DeviceInfo::from(ident);
+        let lim = DaqLimits::new(
+            f64::from(ident.rate_hz),
+            ident.adc_bits,
+            self.units.metres_per_count(),
+        );
+        if lim != self.checks.limits() {
+            self.checks = DaqChecker::new(lim);
+        }
         self.stats.device = Some(device.clone());
         self.emit(DaqEvent::Connected {
             at_s: self.clock.now_s(),
@@ -583,23 +620,94 @@ impl ReaderLoop {
                 self.stats.duplicate_frames += 1;
                 return;
             }
-            if (gap as i32) < 0 {
-                self.device_reset();
-            } else if gap > 0 {
-                if self.after_outage {
-                    self.stats.missing_in_outages += gap as u64;
-                } else {
-                    self.stats.missing_frames += gap as u64;
+        }
+        self.last_seq = Some(s.seq);
+        let mut device_s = self.unwrap.unwrap(s.t_us as u64) as f64 * 1e-6;
+        let v = self.checks.push(&Observation {
+            seq: s.seq,
+            device_s,
+            arrival_s,
+            encoder: s.encoder,
+            force: s.force,
+        });
+        // Losses only as far as the device time confirms them.
+        if std::mem::take(&mut self.after_outage) {
+            self.stats.missing_in_outages += v.missing;
+        } else {
+            self.stats.missing_frames += v.missing;
+        }
+        for e in &v.events {
+            match *e {
+                StepEvent::DeviceReset => {
+                    self.device_reset();
+                    device_s = self.unwrap.unwrap(s.t_us as u64) as f64 * 1e-6;
+                    self.checks.rebase_last(device_s);
                 }
+                StepEvent::TimestampJump { by_s } => {
+                    self.stats.timestamp_jumps += 1;
+                    self.warn(
+                        arrival_s,
+                        "timestamp",
+                        format!(
+                            "the DAQ box's clock jumped {by_s:+.3} s at frame {}: a new clock segment starts (no fit spans the jump)",
+                            s.seq
+                        ),
+                    );
+                }
+                StepEvent::Resumed { glitch_samples, .. } => {
+                    self.stats.timestamp_jumps += 1;
+                    self.stats.flagged_samples += glitch_samples;
+                    self.warn(
+                        arrival_s,
+                        "timestamp-back",
+                        format!(
+                            "the DAQ box's clock came back to its timeline at frame {} after {glitch_samples} sample(s) off it: those are flagged",
+                            s.seq
+                        ),
+                    );
+                }
+                StepEvent::SequenceJump { by } => self.warn(
+                    arrival_s,
+                    "sequence",
+                    format!(
+                        "the frame number jumped by {by} at frame {}, more than the device time allows: not counted as missing, sample flagged",
+                        s.seq
+                    ),
+                ),
+                StepEvent::EncoderJump { by_counts } => self.warn(
+                    arrival_s,
+                    "encoder",
+                    format!(
+                        "the encoder jumped {by_counts} counts at frame {}, faster than the tow line can move: sample flagged",
+                        s.seq
+                    ),
+                ),
+                StepEvent::EncoderStepBridged { by_counts } => self.warn(
+                    arrival_s,
+                    "encoder",
+                    format!(
+                        "the encoder stayed {by_counts} counts off after a jump: the jump is bridged in the derived line length"
+                    ),
+                ),
             }
         }
-        self.after_outage = false;
-        self.last_seq = Some(s.seq);
-        let device_s = self.unwrap.unwrap(s.t_us as u64) as f64 * 1e-6;
-        if device_s < self.last_device_s {
-            self.device_reset();
+        if v.flags & reason::ADC != 0 {
+            self.warn(
+                arrival_s,
+                "adc",
+                format!(
+                    "force counts {:?} at frame {} are outside the {}-bit ADC's range: sample flagged",
+                    s.force,
+                    s.seq,
+                    self.checks.limits().adc_bits
+                ),
+            );
         }
-        self.last_device_s = device_s;
+        if v.flags != 0 {
+            self.stats.flagged_samples += 1;
+        }
+        self.use_segment(v.segment, s.seq, device_s);
+        self.fit_last = Some((s.seq, device_s));
         self.fit.add(device_s, arrival_s);
         let t_s = self.fit.to_session(device_s).unwrap_or(arrival_s);
         self.fit.note_delay(arrival_s - t_s);
@@ -617,24 +725,125 @@ impl ReaderLoop {
             analog: s.analog,
             line_m,
             force_n,
+            flags: v.flags,
         }));
+    }
+
+    /// Switches the online fit to the checks' clock segment: a new one
+    /// starts from the old one's drift, anchored where the old clock and the
+    /// frame count put this sample; the segment before a glitch resumes.
+    fn use_segment(&mut self, segment: u32, seq: u32, device_s: f64) {
+        if segment == self.fit_segment {
+            return;
+        }
+        let anchor = self.fit_last.and_then(|(last_seq, last_device_s)| {
+            let frames = f64::from(seq.wrapping_sub(last_seq) as i32).clamp(1.0, 1e6);
+            let drift = self.fit.measured_drift_ppm().unwrap_or(0.0);
+            let t = self.fit.to_session(last_device_s)?;
+            Some(t + frames * self.checks.limits().period_s * (1.0 + drift * 1e-6))
+        });
+        let old = std::mem::take(&mut self.fit);
+        let old_segment = self.fit_segment;
+        self.fit_segment = segment;
+        if let Some((id, fit)) = self.resumable.take() {
+            if id == segment {
+                self.fit = fit;
+                if let Some(r) = old.report() {
+                    self.push_fit_report(r);
+                }
+                return;
+            }
+            if let Some(r) = fit.report() {
+                self.push_fit_report(r);
+            }
+        }
+        let drift = old.measured_drift_ppm().unwrap_or(0.0);
+        self.fit = match anchor {
+            Some(t) => ClockFit::anchored(drift, device_s, t),
+            None => ClockFit::with_prior_drift_ppm(drift),
+        };
+        if old.packets() > 0 {
+            self.resumable = Some((old_segment, old));
+        }
+    }
+
+    /// Fit reports kept: a device whose every timestamp is garbage must not
+    /// grow them without bound.
+    fn push_fit_report(&mut self, r: ClockFitReport) {
+        if self.stats.clock_fits.len() < MAX_FIT_REPORTS {
+            self.stats.clock_fits.push(r);
+        }
+    }
+
+    /// A warning, at most one per kind per [`WARN_EVERY_S`], with the count
+    /// of the ones held back.
+    fn warn(&mut self, at_s: f64, kind: &'static str, message: String) {
+        if let Some(held) = self.warned.allow(kind, at_s) {
+            let message = if held > 0 {
+                format!("{message} (and {held} more since the last such warning)")
+            } else {
+                message
+            };
+            self.emit(DaqEvent::Warning { at_s, message });
+        }
     }
 
     /// The box restarted: its clock and sequence begin again.
     fn device_reset(&mut self) {
         self.stats.device_resets += 1;
         if let Some(r) = self.fit.report() {
-            self.stats.clock_fits.push(r);
+            self.push_fit_report(r);
+        }
+        if let Some((_, f)) = self.resumable.take()
+            && let Some(r) = f.report()
+        {
+            self.push_fit_report(r);
         }
         self.fit = ClockFit::new();
+        self.fit_segment = u32::MAX;
+        self.fit_last = None;
         self.unwrap = Unwrapper::new(32);
-        self.last_device_s = f64::NEG_INFINITY;
     }
 
     fn finish(&mut self) -> DaqReaderStats {
+        if let Some((_, f)) = self.resumable.take()
+            && let Some(r) = f.report()
+        {
+            self.push_fit_report(r);
+        }
         if let Some(r) = self.fit.report() {
             self.stats.clock_fits.push(r);
         }
         std::mem::take(&mut self.stats)
+    }
+}
+
+/// Clock fit reports a reader keeps.
+const MAX_FIT_REPORTS: usize = 100;
+/// A warning of one kind at most this often.
+pub const WARN_EVERY_S: f64 = 1.0;
+
+#[derive(Debug, Default)]
+struct WarnLimiter {
+    last: std::collections::BTreeMap<&'static str, (f64, u64)>,
+}
+
+impl WarnLimiter {
+    /// `Some(held back)` if a warning of `kind` may go out now.
+    fn allow(&mut self, kind: &'static str, at_s: f64) -> Option<u64> {
+        match self.last.get_mut(kind) {
+            Some((t, held)) if at_s - *t < WARN_EVERY_S => {
+                *held += 1;
+                None
+            }
+            Some((t, held)) => {
+                *t = at_s;
+                Some(std::mem::take(held))
+            }
+            None => {
+                self.last.insert(kind, (at_s, 0));
+                Some(0)
+            }
+        }
     }
 }

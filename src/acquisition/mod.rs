@@ -3,6 +3,7 @@
 
 pub mod camera;
 pub mod daq;
+pub mod daq_checks;
 pub mod shimmer;
 
 use thiserror::Error;

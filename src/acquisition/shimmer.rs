@@ -153,6 +153,14 @@ pub struct ImuReaderStats {
     pub clock_fits: Vec<ClockFitReport>,
     pub first_t_s: Option<f64>,
     pub last_t_s: Option<f64>,
+    /// Packets dropped because a value is impossible for the sensor's
+    /// configured range ([`ImuLimits`]); the stream has no checksum.
+    #[serde(default)]
+    pub out_of_range_packets: u64,
+    /// Packets dropped because their timestamp does not fit the stream: off
+    /// the sampling grid, or further ahead than the host's clock allows.
+    #[serde(default)]
+    pub timestamp_misfits: u64,
 }
 
 impl ImuReaderStats {
@@ -446,6 +454,84 @@ impl Link {
     }
 }
 
+/// How far a calibrated value may exceed the configured full scale before
+/// it is taken for a corrupted byte, not a measurement: calibration gain
+/// and offset errors are a few per cent; a saturated sensor reads its full
+/// scale, not more.
+pub const RANGE_MARGIN: f64 = 0.10;
+/// A packet cannot arrive before it was sent: a timestamp that the clock
+/// fit maps to more than this after the packet's own arrival is garbled.
+/// (The fit lies below every arrival; a real packet maps at most the
+/// arrival jitter, a few ms, after its arrival.)
+pub const FIT_AHEAD_S: f64 = 0.05;
+/// The firmware samples on an RTC timer: every timestamp of a stream lies
+/// on its grid of `sampling_ticks`, within this many ticks (61 µs) for the
+/// latency of the sampling interrupt.
+pub const GRID_TOLERANCE_TICKS: u64 = 2;
+/// Standard gravity for the accelerometer ranges, m/s².
+const G_M_S2: f64 = 9.806_65;
+
+/// What the configured sensors can report (Shimmer3: the low-noise
+/// KXRB5-2042 through a 12-bit ADC, 0..=4095; the wide-range LSM303DLHC at
+/// ±2..16 g; the MPU9150 gyro at ±250..2000 °/s; the LSM303DLHC
+/// magnetometer at ±1.3..8.1 gauss).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuLimits {
+    pub accel_wr_m_s2: f64,
+    pub gyro_dps: f64,
+    pub mag_gauss: Option<f64>,
+}
+
+impl ImuLimits {
+    pub fn from_ranges(r: &crate::protocol::shimmer::SensorRanges) -> Self {
+        let g = [2.0, 4.0, 8.0, 16.0][r.accel_wr as usize];
+        let dps = [250.0, 500.0, 1000.0, 2000.0][r.gyro as usize];
+        let mag = r
+            .mag
+            .map(|m| [1.3, 1.9, 2.5, 4.0, 4.7, 5.6, 8.1][m as usize - 1]);
+        Self {
+            accel_wr_m_s2: g * G_M_S2 * (1.0 + RANGE_MARGIN),
+            gyro_dps: dps * (1.0 + RANGE_MARGIN),
+            mag_gauss: mag.map(|m| m * (1.0 + RANGE_MARGIN)),
+        }
+    }
+
+    /// Why a packet cannot be a measurement, or `None`.
+    pub fn impossible(
+        &self,
+        units: &KinematicSample,
+        raw: &[i32],
+        channels: &[ChannelId],
+    ) -> Option<&'static str> {
+        use ChannelId::*;
+        let ln_adc = channels
+            .iter()
+            .zip(raw)
+            .any(|(c, v)| matches!(c, AccelLnX | AccelLnY | AccelLnZ) && !(0..=4095).contains(v));
+        if ln_adc {
+            return Some("low-noise accelerometer beyond its 12-bit ADC");
+        }
+        let over = |v: Option<[f64; 3]>, lim: f64| {
+            v.is_some_and(|v| v.iter().any(|x| !x.is_finite() || x.abs() > lim))
+        };
+        if over(units.accel_wr_m_s2, self.accel_wr_m_s2) {
+            return Some("wide-range accelerometer beyond its range");
+        }
+        if over(
+            units.gyro_rad_s.map(|w| w.map(f64::to_degrees)),
+            self.gyro_dps,
+        ) {
+            return Some("gyro beyond its range");
+        }
+        if let Some(lim) = self.mag_gauss
+            && over(units.mag_gauss, lim)
+        {
+            return Some("magnetometer beyond its range");
+        }
+        None
+    }
+}
+
 /// Places a 24-bit timestamp on the unwrapped tick line: the value with
 /// those low bits nearest to `reference` (the last packet kept, or after an
 /// outage the host's estimate: the RTC kept running, so an outage longer
@@ -489,7 +575,10 @@ struct ReaderLoop {
     period_ticks: u64,
     channels: Vec<ChannelId>,
     calibration: ActiveCalibration,
+    limits: ImuLimits,
     after_outage: bool,
+    /// Session time of the last plausibility warning, and those held back.
+    last_warning: Option<(f64, u64)>,
 }
 
 impl ReaderLoop {
@@ -523,7 +612,11 @@ impl ReaderLoop {
             period_ticks: 1,
             channels: Vec::new(),
             calibration,
+            limits: ImuLimits::from_ranges(
+                &crate::protocol::shimmer::SensorRanges::from_config_bytes(&[0xFF; 4]),
+            ),
             after_outage: false,
+            last_warning: None,
         }
     }
 
@@ -537,6 +630,7 @@ impl ReaderLoop {
         self.channels = s.inquiry.channels.clone();
         self.period_ticks = u64::from(s.inquiry.sampling_ticks.max(1));
         self.calibration = self.cfg.calibration.select(&s.inquiry.sensor_ranges());
+        self.limits = ImuLimits::from_ranges(&s.inquiry.sensor_ranges());
         self.stats.device = Some(device.clone());
         self.emit(ImuEvent::Connected {
             segment: self.cfg.segment,
@@ -690,6 +784,7 @@ impl ReaderLoop {
         });
         self.channels = setup.inquiry.channels.clone();
         self.period_ticks = u64::from(setup.inquiry.sampling_ticks.max(1));
+        self.limits = ImuLimits::from_ranges(&setup.inquiry.sensor_ranges());
         Some(l)
     }
 
@@ -711,6 +806,12 @@ impl ReaderLoop {
     fn on_packet(&mut self, p: &DataPacket, arrival_s: f64) {
         if p.raw.len() != self.channels.len() {
             self.stats.protocol_errors += 1;
+            return;
+        }
+        let units = self.calibration.convert(p, &self.channels);
+        if let Some(why) = self.limits.impossible(&units, &p.raw, &self.channels) {
+            self.stats.out_of_range_packets += 1;
+            self.plausibility_warning(arrival_s, why);
             return;
         }
         let after_outage = std::mem::take(&mut self.after_outage);
@@ -776,7 +877,23 @@ impl ReaderLoop {
             after_outage,
         } = h;
         if let Some(last) = self.last_ticks {
-            let steps = (ticks.saturating_sub(last) + self.period_ticks / 2) / self.period_ticks;
+            // The device samples on its tick grid and cannot run ahead of
+            // the host's clock: a timestamp that does not fit is a garbled
+            // one (the stream has no checksum), not lost packets.
+            let step = ticks.saturating_sub(last);
+            let off = (step % self.period_ticks).min(self.period_ticks - step % self.period_ticks);
+            // A new stream (after a drop-out) starts its own grid.
+            let off_grid = off > GRID_TOLERANCE_TICKS && !after_outage;
+            let ahead = self
+                .fit
+                .to_session(ticks_to_seconds(ticks))
+                .is_some_and(|t| t > arrival_s + FIT_AHEAD_S);
+            if off_grid || ahead {
+                self.stats.timestamp_misfits += 1;
+                self.plausibility_warning(arrival_s, "timestamp does not fit the stream");
+                return;
+            }
+            let steps = (step + self.period_ticks / 2) / self.period_ticks;
             if after_outage {
                 self.stats.missing_in_outages += steps.saturating_sub(1);
             } else {
@@ -804,6 +921,28 @@ impl ReaderLoop {
         }));
     }
 
+    /// One warning per second at most, with the counts so far.
+    fn plausibility_warning(&mut self, at_s: f64, why: &str) {
+        match self.last_warning {
+            Some((t, ref mut held)) if at_s - t < 1.0 => *held += 1,
+            _ => {
+                let held = self.last_warning.map_or(0, |w| w.1);
+                self.last_warning = Some((at_s, 0));
+                let message = format!(
+                    "packet dropped: {why} ({} out of range, {} timestamps off the stream so far{})",
+                    self.stats.out_of_range_packets,
+                    self.stats.timestamp_misfits,
+                    if held > 0 {
+                        format!("; {held} not reported")
+                    } else {
+                        String::new()
+                    }
+                );
+                self.warn(message);
+            }
+        }
+    }
+
     fn device_reset(&mut self) {
         self.stats.device_resets += 1;
         if let Some(r) = self.fit.report() {
@@ -825,6 +964,54 @@ impl ReaderLoop {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The configured ranges bound what a packet may say: a wide-range
+    /// accel beyond ±16 g (+10 %), a low-noise count beyond 12 bits, a gyro
+    /// beyond ±500 °/s at that setting, a field beyond ±1.3 Ga (+10 %).
+    #[test]
+    fn impossible_values_are_found_by_the_configured_ranges() {
+        use crate::protocol::shimmer::{AccelWrRange, GyroRange, MagGain, SensorRanges};
+        let lim = ImuLimits::from_ranges(&SensorRanges {
+            accel_wr: AccelWrRange::G16,
+            gyro: GyroRange::Dps500,
+            mag: Some(MagGain::Ga1p3),
+        });
+        let ok = KinematicSample {
+            accel_ln_m_s2: Some([0.0, 0.0, 9.81]),
+            accel_wr_m_s2: Some([150.0, -150.0, 9.81]),
+            gyro_rad_s: Some([9.0, 0.0, -9.0]),
+            mag_gauss: Some([0.2, -0.4, 1.4]),
+        };
+        let ch = [
+            ChannelId::AccelLnX,
+            ChannelId::AccelLnY,
+            ChannelId::AccelLnZ,
+        ];
+        assert_eq!(lim.impossible(&ok, &[2047, 0, 4095], &ch), None);
+        assert!(lim.impossible(&ok, &[2047, 4096, 2047], &ch).is_some());
+        assert!(lim.impossible(&ok, &[-1, 2047, 2047], &ch).is_some());
+        let bad = |f: &dyn Fn(&mut KinematicSample)| {
+            let mut k = ok;
+            f(&mut k);
+            lim.impossible(&k, &[], &[])
+        };
+        assert!(
+            bad(&|k| k.accel_wr_m_s2 = Some([0.0, 173.0, 0.0]))
+                .unwrap()
+                .contains("wide-range")
+        );
+        assert!(
+            bad(&|k| k.gyro_rad_s = Some([0.0, 0.0, 9.7]))
+                .unwrap()
+                .contains("gyro")
+        );
+        assert!(
+            bad(&|k| k.mag_gauss = Some([1.5, 0.0, 0.0]))
+                .unwrap()
+                .contains("magnetometer")
+        );
+        assert!(bad(&|k| k.accel_wr_m_s2 = Some([f64::NAN, 0.0, 0.0])).is_some());
+    }
 
     #[test]
     fn timestamps_are_placed_near_the_reference() {

@@ -104,7 +104,12 @@ impl RunController {
         }
         let mut zero = [0.0; 3];
         for (k, z) in zero.iter_mut().enumerate() {
-            let v: Vec<i32> = samples.iter().map(|s| s.force_counts[k]).collect();
+            // Flagged samples (e.g. counts beyond the ADC) are no zero level.
+            let v: Vec<i32> = samples
+                .iter()
+                .filter(|s| s.flags == 0)
+                .map(|s| s.force_counts[k])
+                .collect();
             *z = mean_sd(&v).map(|m| m.0).unwrap_or(0.0);
         }
         let mut units = self.station.units().clone();
@@ -285,28 +290,40 @@ fn index_in_db(session: &SessionDir, dir: &Path, meta: &RunMeta) {
 }
 
 /// Offline clock fit over the whole stream (better than the online one at
-/// the start), one per continuous device clock.
+/// the start), one per clock segment of the plausibility checks (a device
+/// reset or a timestamp jump starts one; no fit spans a jump).
 pub fn refit_times(table: &DaqTable) -> (Vec<f64>, Vec<ClockFitReport>) {
-    let mut t = Vec::with_capacity(table.len());
+    let lim = crate::acquisition::daq_checks::run_limits(table, None);
+    let checks = crate::acquisition::daq_checks::check_table(table, lim);
+    refit_segments(table, &checks.segment)
+}
+
+/// Fits each segment's samples (in `segment` order of first appearance; a
+/// glitch leaves its segment for a few samples and comes back to it).
+pub fn refit_segments(table: &DaqTable, segment: &[u32]) -> (Vec<f64>, Vec<ClockFitReport>) {
+    let mut order: Vec<u32> = Vec::new();
+    for &g in segment {
+        if !order.contains(&g) {
+            order.push(g);
+        }
+    }
+    let mut t = table.t_s.clone();
     let mut reports = Vec::new();
-    let mut start = 0;
-    for i in 1..=table.len() {
-        if i == table.len() || table.device_s[i] < table.device_s[i - 1] {
-            let mut fit = ClockFit::new();
-            for j in start..i {
-                fit.add(table.device_s[j], table.arrival_s[j]);
-            }
-            let mut max_delay: f64 = 0.0;
-            for j in start..i {
-                let tj = fit.to_session(table.device_s[j]).unwrap_or(table.t_s[j]);
-                max_delay = max_delay.max(table.arrival_s[j] - tj);
-                t.push(tj);
-            }
-            if let Some(mut r) = fit.report() {
-                r.residual_max_s = max_delay;
-                reports.push(r);
-            }
-            start = i;
+    for g in order {
+        let idx: Vec<usize> = (0..table.len()).filter(|&i| segment[i] == g).collect();
+        let mut fit = ClockFit::new();
+        for &j in &idx {
+            fit.add(table.device_s[j], table.arrival_s[j]);
+        }
+        let mut max_delay: f64 = 0.0;
+        for &j in &idx {
+            let tj = fit.to_session(table.device_s[j]).unwrap_or(table.t_s[j]);
+            max_delay = max_delay.max(table.arrival_s[j] - tj);
+            t[j] = tj;
+        }
+        if let Some(mut r) = fit.report() {
+            r.residual_max_s = max_delay;
+            reports.push(r);
         }
     }
     (t, reports)
@@ -315,23 +332,38 @@ pub fn refit_times(table: &DaqTable) -> (Vec<f64>, Vec<ClockFitReport>) {
 /// Derives `signals.csv` and the summary from `daq.csv`.
 pub fn finish_run(dir: &Path, meta: &mut RunMeta, recovering: bool) -> Result<Signals, RunError> {
     let table = DaqTable::read(&dir.join(DAQ_FILE), recovering)?;
-    let (t, fits) = refit_times(&table);
+    let (checks, keep) = check_run(dir, meta, &table)?;
+    let (t_all, fits) = refit_segments(&table, &checks.segment);
+    // Derived signals from the samples the checks believe; a bridged
+    // encoder jump is taken out of the line length.
+    let mpc = crate::acquisition::daq_checks::run_metres_per_count(meta.daq.as_ref());
+    let t: Vec<f64> = keep.iter().map(|&i| t_all[i]).collect();
+    let line_m: Vec<f64> = keep
+        .iter()
+        .map(|&i| table.line_m[i] - checks.encoder_offset[i] as f64 * mpc)
+        .collect();
+    let pick = |v: &Vec<f64>| keep.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+    let force_n = [
+        pick(&table.force_n[0]),
+        pick(&table.force_n[1]),
+        pick(&table.force_n[2]),
+    ];
     let mut sig = Signals {
         t_s: t.clone(),
-        line_m: table.line_m.clone(),
+        line_m: line_m.clone(),
         distance_m: vec![],
         velocity_m_s: vec![],
-        force_n: table.force_n.clone(),
-        force_total_n: (0..table.len())
-            .map(|i| table.force_n[0][i] + table.force_n[1][i] + table.force_n[2][i])
+        force_total_n: (0..keep.len())
+            .map(|i| force_n[0][i] + force_n[1][i] + force_n[2][i])
             .collect(),
-        led: table.led.clone(),
+        force_n,
+        led: keep.iter().map(|&i| table.led[i]).collect(),
     };
-    match velocity_from_line(&t, &table.line_m, DEFAULT_VELOCITY_CUTOFF_HZ) {
+    match velocity_from_line(&t, &line_m, DEFAULT_VELOCITY_CUTOFF_HZ) {
         Ok(v) => {
             sig.velocity_m_s = v.velocity_m_s;
             // Distance from the raw counts: exact to one count.
-            sig.distance_m = table.line_m.iter().map(|x| x - table.line_m[0]).collect();
+            sig.distance_m = line_m.iter().map(|x| x - line_m[0]).collect();
         }
         Err(e) => {
             meta.warnings.push(format!("no velocity: {e}"));
@@ -364,6 +396,7 @@ pub fn finish_run(dir: &Path, meta: &mut RunMeta, recovering: bool) -> Result<Si
     };
     if let Some(info) = meta.daq.as_mut() {
         info.samples = table.len() as u64;
+        info.plausibility = checks.counts;
         info.first_t_s = t.first().copied();
         info.last_t_s = t.last().copied();
         info.measured_rate_hz = match (t.first(), t.last()) {
@@ -388,6 +421,36 @@ pub fn finish_run(dir: &Path, meta: &mut RunMeta, recovering: bool) -> Result<Si
         }
     }
     Ok(sig)
+}
+
+/// The plausibility checks over the run's `daq.csv`: `daq_flags.csv` lists
+/// what they flag, and a warning says it; returns the checks and the rows
+/// the derived signals use.
+fn check_run(
+    dir: &Path,
+    meta: &mut RunMeta,
+    table: &DaqTable,
+) -> Result<(crate::acquisition::daq_checks::StreamChecks, Vec<usize>), RunError> {
+    use crate::acquisition::daq_checks as dc;
+    let lim = dc::run_limits(table, meta.daq.as_ref());
+    let checks = dc::check_table(table, lim);
+    let keep: Vec<usize> = (0..table.len()).filter(|&i| checks.flags[i] == 0).collect();
+    if let Some(what) = checks.counts.flagged_summary() {
+        if checks.counts.flagged_samples > 0 {
+            super::files::write_atomic(
+                &dir.join(dc::DAQ_FLAGS_FILE),
+                dc::flags_csv(table, &checks).as_bytes(),
+            )?;
+        }
+        meta.warnings.push(format!(
+            "DAQ plausibility: {what}; {} of {} samples flagged and left out of velocity, force, distance and the summary (kept in {DAQ_FILE}, listed in {}); {} clock segment(s)",
+            checks.counts.flagged_samples,
+            table.len(),
+            dc::DAQ_FLAGS_FILE,
+            checks.counts.clock_segments
+        ));
+    }
+    Ok((checks, keep))
 }
 
 /// Opens the run's video (if any), fills in its figures and runs the LED
@@ -584,7 +647,10 @@ impl RunController {
             .map_err(RunError::NotNow)?;
         let g = super::calibration::DEFAULT_G_M_S2;
         let block = |s: &[crate::acquisition::daq::DaqSample], k: usize| -> Vec<i32> {
-            s.iter().map(|x| x.force_counts[k]).collect()
+            s.iter()
+                .filter(|x| x.flags == 0)
+                .map(|x| x.force_counts[k])
+                .collect()
         };
         let capture = |this: &Self,
                        what: &str|

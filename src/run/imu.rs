@@ -299,6 +299,9 @@ fn writer_loop(
     out
 }
 
+/// A requested sensor that did not start, and why.
+pub type FailedSensor = (ImuSensorSpec, AcqError);
+
 /// The IMUs of one run, recording.
 pub struct ImuRecorder {
     run_dir: PathBuf,
@@ -366,6 +369,54 @@ impl ImuRecorder {
             writer: Some(writer),
             live,
         })
+    }
+
+    /// Starts the sensors that answer and the writer thread; the ones that
+    /// do not are returned with their error (`None`: none started).
+    pub fn start_available(
+        clock: SessionClock,
+        run_dir: &Path,
+        sensors: &[ImuSensorSpec],
+        options: ImuOptions,
+    ) -> Result<(Option<Self>, Vec<FailedSensor>), AcqError> {
+        let (tx, rx) = crossbeam_channel::bounded(1 << 17);
+        let mut readers = Vec::new();
+        let mut failed = Vec::new();
+        for s in sensors {
+            let cfg = ShimmerReaderConfig {
+                segment: s.segment,
+                port: s.port.clone(),
+                rate_hz: options.rate_hz,
+                calibration: s.calibration.clone(),
+                ..Default::default()
+            };
+            match ShimmerReader::start(cfg, clock, tx.clone()) {
+                Ok(r) => readers.push(r),
+                Err(e) => failed.push((s.clone(), e)),
+            }
+        }
+        drop(tx);
+        if readers.is_empty() {
+            return Ok((None, failed));
+        }
+        let dir = run_dir.to_path_buf();
+        let filter = options.filter;
+        let live: SharedImuLive = Default::default();
+        let l = live.clone();
+        let writer = std::thread::Builder::new()
+            .name("imu-recorder".into())
+            .spawn(move || writer_loop(dir, rx, filter, l))
+            .map_err(|e| AcqError::Thread(e.to_string()))?;
+        Ok((
+            Some(Self {
+                run_dir: run_dir.to_path_buf(),
+                options,
+                readers,
+                writer: Some(writer),
+                live,
+            }),
+            failed,
+        ))
     }
 
     /// Counts so far, per sensor.
@@ -515,6 +566,12 @@ pub fn inspect_lines(run_dir: &Path) -> Vec<String> {
             r.protocol_errors,
             r.skipped_bytes
         ));
+        out.push(format!(
+            "  plausibility  {} packets dropped: {} out of range, {} timestamps off the stream",
+            r.out_of_range_packets + r.timestamp_misfits,
+            r.out_of_range_packets,
+            r.timestamp_misfits
+        ));
         if let Some(f) = &x.refit {
             out.push(format!(
                 "  clock fit     offset {:.6} s at device {:.3} s, drift {:+.2} ppm, residual rms {:.3} ms (max {:.3} ms), {} packets",
@@ -547,10 +604,220 @@ pub fn inspect_lines(run_dir: &Path) -> Vec<String> {
     out
 }
 
+/// One IMU of a run in `run.json` (issue 13): its counts, or why it failed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct ImuRunCounts {
+    pub segment: String,
+    pub port: String,
+    pub packets: u64,
+    pub lost_packets: u64,
+    /// Dropped: a value impossible for the sensor's configured range.
+    pub out_of_range_packets: u64,
+    /// Dropped: a timestamp that does not fit the stream.
+    pub timestamp_misfits: u64,
+    /// The requested sensor could not be opened, did not answer, or dropped
+    /// out and did not come back.
+    pub failed: Option<String>,
+}
+
+/// The IMUs of a `poolside record` run, started.
+pub struct ImuStart {
+    pub recorder: Option<ImuRecorder>,
+    pub sims: Vec<crate::sim::shimmer::ShimmerSimulator>,
+    /// Requested sensors that did not start (for `run.json`).
+    pub failures: Vec<ImuRunCounts>,
+    /// Plain-words lines for the operator.
+    pub notes: Vec<String>,
+}
+
 /// For `poolside record`: starts the IMUs given as `SEGMENT=PORT`, or the
 /// four simulated ones (their calibration posture scaled to fit a short
-/// run: standing up to 10 s, lying up to 5 s). A sensor that cannot start
-/// is a warning on stderr, not a failed run.
+/// run: standing up to 10 s, lying up to 5 s). Each sensor that cannot
+/// start is a failure, reported, not a reason to lose the others.
+pub fn start_imus(
+    clock: SessionClock,
+    run_dir: &Path,
+    imus: &[String],
+    simulate: bool,
+    swimmer: &crate::sim::swimmer::SwimmerParams,
+    duration_s: f64,
+) -> ImuStart {
+    use crate::sim::shimmer::{CalibrationPosture, spawn_four};
+    let mut out = ImuStart {
+        recorder: None,
+        sims: Vec::new(),
+        failures: Vec::new(),
+        notes: Vec::new(),
+    };
+    let fail = |segment: &str, port: &str, why: String| ImuRunCounts {
+        segment: segment.into(),
+        port: port.into(),
+        failed: Some(why),
+        ..Default::default()
+    };
+    let mut specs = Vec::new();
+    for item in imus {
+        let parsed = item.split_once('=').and_then(|(seg, port)| {
+            seg.parse::<ImuSegment>()
+                .ok()
+                .map(|s| ImuSensorSpec::new(s, port))
+        });
+        match parsed {
+            Some(s) => specs.push(s),
+            None => out.failures.push(fail(
+                item,
+                "",
+                format!("--imu {item}: expected SEGMENT=PORT, e.g. shank=/dev/rfcomm0"),
+            )),
+        }
+    }
+    if simulate {
+        let posture = CalibrationPosture {
+            stand_s: (duration_s / 4.0).min(10.0),
+            lie_s: (duration_s / 6.0).min(5.0),
+            ..CalibrationPosture::default()
+        };
+        // The same swimmer as the tow line's and the camera's.
+        match spawn_four(swimmer, posture, swimmer.seed, std::time::Instant::now()) {
+            Ok(s) => out.sims = s,
+            Err(e) => out.failures.push(fail(
+                "simulated",
+                "",
+                format!("could not start the IMU simulators: {e}"),
+            )),
+        }
+        specs.extend(
+            out.sims
+                .iter()
+                .map(|s| ImuSensorSpec::new(s.config.segment, s.path())),
+        );
+    }
+    if specs.is_empty() {
+        return out;
+    }
+    match ImuRecorder::start_available(clock, run_dir, &specs, ImuOptions::default()) {
+        Ok((rec, failed)) => {
+            for (spec, e) in failed {
+                let port = spec.port.display().to_string();
+                out.failures.push(fail(
+                    spec.segment.name(),
+                    &port,
+                    format!("the {} IMU on {port} did not start: {e}", spec.segment),
+                ));
+            }
+            if let Some(r) = &rec {
+                out.notes
+                    .push(format!("IMUs: {} streaming", r.readers.len()));
+            }
+            out.recorder = rec;
+        }
+        Err(e) => out
+            .failures
+            .push(fail("all", "", format!("IMUs not recorded: {e}"))),
+    }
+    for f in &out.failures {
+        if let Some(w) = &f.failed {
+            out.notes.push(format!("IMU FAILED: {w}"));
+        }
+    }
+    out
+}
+
+/// For `poolside record`: stops the IMUs; per sensor its counts (a sensor
+/// that dropped out and never came back is a failure) and plain-words
+/// lines for the operator.
+pub fn stop_imus(rec: Option<ImuRecorder>) -> (Vec<ImuRunCounts>, Vec<String>) {
+    let Some(r) = rec else {
+        return (Vec::new(), Vec::new());
+    };
+    let mut lines = Vec::new();
+    let mut counts = Vec::new();
+    match r.stop() {
+        Ok(s) => {
+            for x in &s.sensors {
+                let st = &x.reader;
+                let failed = st
+                    .disconnects
+                    .last()
+                    .filter(|o| o.reconnected_at_s.is_none())
+                    .map(|o| {
+                        format!(
+                            "the {} IMU dropped out at {:.2} s ({}) and did not come back",
+                            x.segment, o.at_s, o.reason
+                        )
+                    });
+                lines.push(format!(
+                    "IMU {}: {} packets, {} lost, {} dropped as impossible ({} out of range, {} timestamps off the stream)",
+                    x.segment,
+                    st.packets,
+                    st.lost_packets,
+                    st.out_of_range_packets + st.timestamp_misfits,
+                    st.out_of_range_packets,
+                    st.timestamp_misfits
+                ));
+                if let Some(f) = &failed {
+                    lines.push(format!("IMU FAILED: {f}"));
+                }
+                counts.push(ImuRunCounts {
+                    segment: x.segment.name().into(),
+                    port: st.port.clone(),
+                    packets: st.packets,
+                    lost_packets: st.lost_packets,
+                    out_of_range_packets: st.out_of_range_packets,
+                    timestamp_misfits: st.timestamp_misfits,
+                    failed,
+                });
+            }
+            if let Some(e) = &s.angles_error {
+                lines.push(format!("IMU angles: {e}"));
+            }
+        }
+        Err(e) => lines.push(format!("IMU files: {e}")),
+    }
+    (counts, lines)
+}
+
+/// Writes the IMUs' counts and failures into the saved `run.json`, each
+/// failure and each count of dropped packets also as a warning.
+pub fn note_in_run(
+    run_dir: &Path,
+    imus: &[ImuRunCounts],
+) -> Result<super::store::RunMeta, StoreError> {
+    let mut m = super::store::RunMeta::load(run_dir)?;
+    for x in imus {
+        if let Some(f) = &x.failed {
+            m.warnings.push(format!("IMU failed: {f}"));
+        }
+        let dropped = x.out_of_range_packets + x.timestamp_misfits;
+        if dropped > 0 {
+            m.warnings.push(format!(
+                "IMU {}: {dropped} packets dropped as impossible ({} with values beyond the sensor's range, {} with timestamps that do not fit the stream); the Shimmer stream has no checksum",
+                x.segment, x.out_of_range_packets, x.timestamp_misfits
+            ));
+        }
+    }
+    m.imu = imus.to_vec();
+    m.save(run_dir)?;
+    Ok(m)
+}
+
+/// The devices that failed in a saved run: IMUs, and a DAQ stream that was
+/// cut and did not come back.
+pub fn failed_devices(m: &super::store::RunMeta) -> Vec<String> {
+    let mut v: Vec<String> = m.imu.iter().filter_map(|x| x.failed.clone()).collect();
+    if let Some(c) = m.daq.as_ref().and_then(|d| d.cut.as_ref())
+        && c.reconnected_at_s.is_none()
+    {
+        v.push(format!(
+            "the DAQ stream was cut at {:.2} s ({}) and did not come back",
+            c.at_s, c.reason
+        ));
+    }
+    v
+}
+
+/// The desktop app's start: [`start_imus`], its lines on stderr.
 pub fn start_for_record(
     clock: SessionClock,
     run_dir: &Path,
@@ -562,66 +829,16 @@ pub fn start_for_record(
     Option<ImuRecorder>,
     Vec<crate::sim::shimmer::ShimmerSimulator>,
 ) {
-    use crate::sim::shimmer::{CalibrationPosture, spawn_four};
-    let mut specs = Vec::new();
-    for item in imus {
-        let parsed = item.split_once('=').and_then(|(seg, port)| {
-            seg.parse::<ImuSegment>()
-                .ok()
-                .map(|s| ImuSensorSpec::new(s, port))
-        });
-        match parsed {
-            Some(s) => specs.push(s),
-            None => eprintln!("--imu {item}: expected SEGMENT=PORT, e.g. shank=/dev/rfcomm0"),
-        }
+    let s = start_imus(clock, run_dir, imus, simulate, swimmer, duration_s);
+    for n in &s.notes {
+        eprintln!("{n}");
     }
-    let mut sims = Vec::new();
-    if simulate {
-        let posture = CalibrationPosture {
-            stand_s: (duration_s / 4.0).min(10.0),
-            lie_s: (duration_s / 6.0).min(5.0),
-            ..CalibrationPosture::default()
-        };
-        // The same swimmer as the tow line's and the camera's.
-        match spawn_four(swimmer, posture, swimmer.seed, std::time::Instant::now()) {
-            Ok(s) => sims = s,
-            Err(e) => eprintln!("could not start the IMU simulators: {e}"),
-        }
-        specs.extend(
-            sims.iter()
-                .map(|s| ImuSensorSpec::new(s.config.segment, s.path())),
-        );
-    }
-    if specs.is_empty() {
-        return (None, sims);
-    }
-    match ImuRecorder::start(clock, run_dir, &specs, ImuOptions::default()) {
-        Ok(r) => {
-            eprintln!("IMUs: {} streaming", specs.len());
-            (Some(r), sims)
-        }
-        Err(e) => {
-            eprintln!("IMUs not recorded: {e}");
-            (None, sims)
-        }
-    }
+    (s.recorder, s.sims)
 }
 
-/// For `poolside record`: stops the IMUs and says what they gave.
+/// The desktop app's stop: [`stop_imus`], its lines on stderr.
 pub fn stop_for_record(rec: Option<ImuRecorder>) {
-    let Some(r) = rec else { return };
-    match r.stop() {
-        Ok(s) => {
-            for x in &s.sensors {
-                eprintln!(
-                    "IMU {}: {} packets, {} lost",
-                    x.segment, x.reader.packets, x.reader.lost_packets
-                );
-            }
-            if let Some(e) = &s.angles_error {
-                eprintln!("IMU angles: {e}");
-            }
-        }
-        Err(e) => eprintln!("IMU files: {e}"),
+    for l in stop_imus(rec).1 {
+        eprintln!("{l}");
     }
 }

@@ -67,6 +67,9 @@ pub struct DaqRunInfo {
     /// Set when the stream ended before the run did.
     pub cut: Option<StreamCut>,
     pub reader: DaqReaderStats,
+    /// What the plausibility checks found in `daq.csv` (issue 13).
+    #[serde(default)]
+    pub plausibility: crate::acquisition::daq_checks::DaqPlausibility,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -247,6 +250,8 @@ pub struct RunMeta {
     /// (e.g. `signal: SIGTERM`), at `at_s` of the run.
     pub cut: Option<StreamCut>,
     pub warnings: Vec<String>,
+    /// Per IMU: plausibility counts, or why it failed (issue 13).
+    pub imu: Vec<crate::run::imu::ImuRunCounts>,
 }
 
 impl Default for RunMeta {
@@ -279,6 +284,7 @@ impl Default for RunMeta {
             recovery: None,
             cut: None,
             warnings: Vec::new(),
+            imu: Vec::new(),
         }
     }
 }
@@ -784,6 +790,7 @@ mod tests {
             analog: [5, -6, 0, 0, 0, 0, 0, 0],
             line_m: 0.3875,
             force_n: [0.5, 1.5, -2.0],
+            flags: 0,
         };
         w.row(&daq_row(&s)).unwrap();
         w.row(&daq_row(&DaqSample { seq: 8, ..s })).unwrap();

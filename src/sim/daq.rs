@@ -48,6 +48,93 @@ pub struct DaqSimConfig {
     /// Stable symlink to the current pty (needed to reconnect).
     pub link: Option<PathBuf>,
     pub serial: u32,
+    /// Lies told with a valid CRC (issue 13): bad timestamps, counts,
+    /// sequence numbers.
+    pub content_faults: Vec<ContentFault>,
+}
+
+/// What a [`ContentFault`] falsifies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContentFaultKind {
+    /// The device timestamp, shifted by `value` seconds.
+    Timestamp,
+    /// Force block 1 reads `value` counts.
+    Force,
+    /// The encoder count, shifted by `value` counts.
+    Encoder,
+    /// The frame number, shifted by `value`.
+    Sequence,
+}
+
+/// A lie in the samples from simulator time `at_s` on, for `samples`
+/// samples (0: every sample from then on, a lasting shift). The frames keep
+/// valid CRCs: only the contents are wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ContentFault {
+    pub kind: ContentFaultKind,
+    pub at_s: f64,
+    pub value: f64,
+    pub samples: u32,
+}
+
+impl ContentFault {
+    /// `KIND@AT_S=VALUE[xN]`, e.g. `timestamp@3=-0.5x1` (one sample 0.5 s
+    /// back), `timestamp@3=+1000` (a lasting jump), `force@3=2147483647x5`,
+    /// `encoder@4=+2000000000`, `sequence@4=+2000000000x1`.
+    pub fn parse(spec: &str) -> Result<Self, String> {
+        let bad = || {
+            format!(
+                "content fault '{spec}': expected KIND@AT_S=VALUE[xN] with KIND timestamp, force, encoder or sequence (e.g. timestamp@3=-0.5x1)"
+            )
+        };
+        let (kind, rest) = spec.split_once('@').ok_or_else(bad)?;
+        let kind = match kind {
+            "timestamp" => ContentFaultKind::Timestamp,
+            "force" => ContentFaultKind::Force,
+            "encoder" => ContentFaultKind::Encoder,
+            "sequence" => ContentFaultKind::Sequence,
+            _ => return Err(bad()),
+        };
+        let (at, rest) = rest.split_once('=').ok_or_else(bad)?;
+        let (value, n) = match rest.split_once('x') {
+            Some((v, n)) => (v, n.parse::<u32>().map_err(|_| bad())?),
+            None => (rest, 0),
+        };
+        let at_s: f64 = at.parse().map_err(|_| bad())?;
+        let value: f64 = value.parse().map_err(|_| bad())?;
+        if !(at_s.is_finite() && (0.0..=1e6).contains(&at_s) && value.is_finite())
+            || value.abs() > 4.3e9
+        {
+            return Err(format!(
+                "content fault '{spec}': the time must be 0 to 1e6 s and the value within ±4.3e9"
+            ));
+        }
+        Ok(Self {
+            kind,
+            at_s,
+            value,
+            samples: n,
+        })
+    }
+
+    /// Applies the lie to a sample; true if it changed anything.
+    fn apply(&self, s: &mut crate::protocol::daq::Sample) -> bool {
+        let before = *s;
+        match self.kind {
+            ContentFaultKind::Timestamp => {
+                s.t_us = (i64::from(s.t_us) + (self.value * 1e6).round() as i64) as u32;
+            }
+            ContentFaultKind::Force => s.force[0] = self.value as i32,
+            ContentFaultKind::Encoder => {
+                s.encoder = (i64::from(s.encoder) + self.value as i64) as i32;
+            }
+            ContentFaultKind::Sequence => {
+                s.seq = (i64::from(s.seq) + self.value as i64) as u32;
+            }
+        }
+        *s != before
+    }
 }
 
 impl Default for DaqSimConfig {
@@ -68,6 +155,7 @@ impl Default for DaqSimConfig {
             reconnect_after_s: None,
             link: None,
             serial: 0x5001,
+            content_faults: Vec::new(),
         }
     }
 }
@@ -146,6 +234,9 @@ pub struct SimRecord {
     pub led_edges_s: Vec<(f64, bool)>,
     /// Bytes thrown away because the host stopped reading.
     pub overflow_bytes: u64,
+    /// Frame numbers (as generated, before any lie) of samples a content
+    /// fault changed.
+    pub lied: BTreeSet<u32>,
 }
 
 /// Bytes the box buffers for a host that is not reading.
@@ -258,6 +349,8 @@ struct Engine {
     next_sample_us: Option<u64>,
     led: Arc<LedLine>,
     led_state: bool,
+    /// Samples each content fault has changed so far.
+    lies_told: Vec<u32>,
 }
 
 impl Engine {
@@ -270,6 +363,7 @@ impl Engine {
         led: Arc<LedLine>,
     ) -> Self {
         let rng = Rng::new(cfg.swimmer.seed).fork(0xDA9);
+        let cfg_faults = cfg.content_faults.len();
         Self {
             swimmer,
             core: DeviceCore::new(cfg.serial, [1, 0, 0], "poolside-sim", 24),
@@ -282,6 +376,7 @@ impl Engine {
             next_sample_us: None,
             led,
             led_state: false,
+            lies_told: vec![0; cfg_faults],
         }
     }
 
@@ -403,6 +498,7 @@ impl Engine {
                     let t = self.true_time_of_device_us(next);
                     let inputs = self.inputs_at(t, &world);
                     if let Some(s) = self.core.sample(next as u32, &inputs) {
+                        let s = self.lie(s, t);
                         self.emit(s, &mut out);
                     }
                     next += period;
@@ -428,6 +524,26 @@ impl Engine {
             }
             std::thread::sleep(Duration::from_micros(500));
         }
+    }
+
+    /// The content faults due at simulator time `t_s`.
+    fn lie(
+        &mut self,
+        mut s: crate::protocol::daq::Sample,
+        t_s: f64,
+    ) -> crate::protocol::daq::Sample {
+        let seq = s.seq;
+        let mut lied = false;
+        for (f, told) in self.cfg.content_faults.iter().zip(&mut self.lies_told) {
+            if t_s >= f.at_s && (f.samples == 0 || *told < f.samples) {
+                *told += 1;
+                lied |= f.apply(&mut s);
+            }
+        }
+        if lied {
+            self.rec().lied.insert(seq);
+        }
+        s
     }
 
     fn emit(&mut self, s: crate::protocol::daq::Sample, out: &mut Vec<u8>) {
@@ -456,5 +572,53 @@ impl Engine {
             rec.frames_sent_clean += 1;
         }
         out.extend_from_slice(&b[..len]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn content_faults_parse_and_apply() {
+        let f = ContentFault::parse("timestamp@3=-0.5x1").unwrap();
+        assert_eq!(
+            f,
+            ContentFault {
+                kind: ContentFaultKind::Timestamp,
+                at_s: 3.0,
+                value: -0.5,
+                samples: 1
+            }
+        );
+        let mut s = crate::protocol::daq::Sample {
+            seq: 10,
+            t_us: 200_000,
+            ..Default::default()
+        };
+        assert!(f.apply(&mut s));
+        assert_eq!(
+            s.t_us,
+            (200_000i64 - 500_000) as u32,
+            "wraps like the device counter"
+        );
+        let f = ContentFault::parse("sequence@0=+2000000000").unwrap();
+        assert_eq!(f.samples, 0, "no xN: lasting");
+        assert!(f.apply(&mut s));
+        assert_eq!(s.seq, 2_000_000_010);
+        let f = ContentFault::parse("force@1=2147483647x5").unwrap();
+        assert!(f.apply(&mut s));
+        assert_eq!(s.force[0], i32::MAX);
+        for bad in [
+            "time@1=1",
+            "force@x=1",
+            "force@1",
+            "encoder@1=1e20",
+            "force@-1=5",
+            "force@1=5xq",
+        ] {
+            let e = ContentFault::parse(bad).unwrap_err();
+            assert!(e.contains(bad), "{e}");
+        }
     }
 }

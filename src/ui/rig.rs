@@ -205,6 +205,7 @@ fn no_faults() -> SimFaults {
         drift_ppm: 40.0,
         tow_force: 0.0,
         dynamics: "forward".into(),
+        content_faults: Vec::new(),
     }
 }
 
