@@ -138,6 +138,12 @@ pub struct ClockFitReport {
 /// (seen: ~30 samples with the same session time after a restarted fit).
 pub const MIN_SLOPE_SPAN_S: f64 = 1.0;
 
+/// A fitted slope further than this from 1 is not a clock's drift (any
+/// crystal or RC oscillator is within 1 %): it is a hull edge along a burst
+/// of arrivals that a starved reader took in at once, and the fit keeps its
+/// prior slope instead. Never a drift of millions of ppm.
+pub const MAX_FIT_DRIFT_PPM: f64 = 10_000.0;
+
 #[derive(Debug, Clone, Default)]
 pub struct ClockFit {
     origin: Option<(f64, f64)>,
@@ -248,6 +254,9 @@ impl ClockFit {
         let j = idx.clamp(1, self.hull.len() - 1);
         let (a, b) = (self.hull[j - 1], self.hull[j]);
         let slope = (b.1 - a.1) / (b.0 - a.0);
+        if !((slope - 1.0).abs() <= MAX_FIT_DRIFT_PPM * 1e-6) {
+            return Some((self.prior_intercept, self.prior_slope.unwrap_or(1.0)));
+        }
         Some((a.1 - slope * a.0, slope))
     }
 
@@ -410,6 +419,27 @@ mod tests {
                 }
             }
             assert!(fit.measured_drift_ppm().is_some());
+        }
+    }
+
+    /// A reader starved for its first 0.4 s takes 400 samples in at once:
+    /// the hull edge along that burst is flat, and the fit keeps slope 1
+    /// instead of mapping what follows to one time (−1 000 000 ppm).
+    #[test]
+    fn a_burst_from_a_starved_reader_is_no_drift() {
+        let mut fit = ClockFit::new();
+        let mut last = f64::NEG_INFINITY;
+        for k in 0..3000u32 {
+            let device_s = k as f64 * 1e-3;
+            let arrival = if k < 400 { 0.401 } else { device_s + 0.002 };
+            fit.add(device_s, arrival);
+            let t = fit.to_session(device_s).unwrap();
+            if k >= 400 {
+                assert!(t > last, "sample {k}: {t} after {last}");
+            }
+            last = t;
+            let drift = fit.map().unwrap().drift_ppm;
+            assert!(drift.abs() <= MAX_FIT_DRIFT_PPM, "sample {k}: {drift} ppm");
         }
     }
 

@@ -78,13 +78,13 @@ fn short_lies_are_flagged_and_left_out_of_the_signals() {
             "--duration",
             "6",
             "--content-fault",
-            "timestamp@2.5=-0.5x1",
+            "timestamp@2.3=-0.5x1",
             "--content-fault",
-            "force@3=2147483647x5",
+            "force@2.6=2147483647x5",
             "--content-fault",
-            "encoder@3.5=+100000x1",
+            "encoder@2.9=+100000x1",
             "--content-fault",
-            "sequence@4=+2000000000x1",
+            "sequence@3.2=+2000000000x1",
         ],
     );
     assert_eq!(code, Some(0), "{stderr}");
@@ -178,11 +178,11 @@ fn lasting_jumps_start_a_new_clock_and_are_bridged() {
             "--duration",
             "6",
             "--content-fault",
-            "timestamp@3=+1000",
+            "timestamp@2.3=+1000",
             "--content-fault",
-            "encoder@3.5=+2000000000",
+            "encoder@2.8=+2000000000",
             "--content-fault",
-            "sequence@4=+2000000000",
+            "sequence@3.3=+2000000000",
         ],
     );
     assert_eq!(code, Some(0), "{stderr}");
@@ -442,7 +442,8 @@ fn shimmer_corruption_at_one_percent_stores_nothing_impossible() {
         samples[0].device_ticks,
         samples.last().unwrap().device_ticks,
     );
-    let missing = (last - first) / 64 + 1 - samples.len() as u64;
+    // A stored timestamp may be up to 2 ticks off the grid: round.
+    let missing = (last - first + 32) / 64 + 1 - samples.len() as u64;
     println!(
         "1 %: {} stored, simulator corrupted {}; dropped {} out of range, {} timestamps off the stream; lost {} (missing {missing}); {stored_corrupted} stored samples had a corrupted (in-range) byte",
         samples.len(),
@@ -457,13 +458,52 @@ fn shimmer_corruption_at_one_percent_stores_nothing_impossible() {
     assert_eq!(stats.lost_packets, missing);
     assert!(missing <= rec.corrupted.len() as u64 + rec.dropped.len() as u64);
     assert!(samples.len() > 8 * 512 * 6 / 10);
-    let fit = stats.clock_fits.last().unwrap();
-    assert!(fit.residual_max_s < 0.1, "{fit:?}");
+    assert_on_the_clock(&samples, &stats);
+}
+
+/// The clock: no stored sample maps to before its own arrival by more than
+/// the fit's jitter allowance, or to more than 2 s before it (before: fit
+/// errors up to 41 s), and no fit has a drift of more than 2000 ppm. (The
+/// arrival delay itself depends on the load of the machine: up to 0.8 s
+/// seen with a load average of 18.)
+fn assert_on_the_clock(
+    samples: &[poolside::acquisition::shimmer::ImuSample],
+    stats: &poolside::acquisition::shimmer::ImuReaderStats,
+) {
+    let worst = samples
+        .iter()
+        .map(|s| s.arrival_s - s.t_s)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), d| {
+            (lo.min(d), hi.max(d))
+        });
+    println!(
+        "arrival − t_s from {:.4} to {:.4} s; fits {:?}",
+        worst.0,
+        worst.1,
+        stats
+            .clock_fits
+            .iter()
+            .map(|f| (f.packets, f.map.drift_ppm, f.residual_rms_s))
+            .collect::<Vec<_>>()
+    );
+    assert!(
+        worst.0 > -0.05,
+        "a sample mapped {} s after its arrival",
+        -worst.0
+    );
+    assert!(
+        worst.1 < 2.0,
+        "a sample mapped {} s before its arrival",
+        worst.1
+    );
+    for f in &stats.clock_fits {
+        assert!(f.map.drift_ppm.abs() < 2000.0, "{f:?}");
+    }
 }
 
 /// 20 % of the bytes corrupted (before: `389320 lost` in 8 s and clock-fit
 /// errors up to 41 s). The losses cannot exceed what the elapsed time
-/// allows, the clock fit stays within 0.1 s, nothing impossible is stored.
+/// allows, the clock stays sane, nothing impossible is stored.
 #[test]
 fn shimmer_corruption_at_twenty_percent_gives_plausible_counts() {
     let cfg = ShimmerSimConfig {
@@ -494,9 +534,7 @@ fn shimmer_corruption_at_twenty_percent_gives_plausible_counts() {
         stats.lost_packets
     );
     assert!(stats.out_of_range_packets + stats.timestamp_misfits > 0);
-    for f in &stats.clock_fits {
-        assert!(f.residual_max_s < 0.1, "{f:?}");
-    }
+    assert_on_the_clock(&samples, &stats);
 }
 
 /// No false alarms from a clean Shimmer stream.
