@@ -254,7 +254,8 @@ impl ClockFit {
         let j = idx.clamp(1, self.hull.len() - 1);
         let (a, b) = (self.hull[j - 1], self.hull[j]);
         let slope = (b.1 - a.1) / (b.0 - a.0);
-        if !((slope - 1.0).abs() <= MAX_FIT_DRIFT_PPM * 1e-6) {
+        // NaN (a vertical edge cannot occur: hull x are distinct) or beyond.
+        if slope.is_nan() || (slope - 1.0).abs() > MAX_FIT_DRIFT_PPM * 1e-6 {
             return Some((self.prior_intercept, self.prior_slope.unwrap_or(1.0)));
         }
         Some((a.1 - slope * a.0, slope))
