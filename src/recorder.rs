@@ -45,6 +45,11 @@ pub struct LiveBuffer {
 impl LiveBuffer {
     fn push(&mut self, s: &DaqSample) {
         self.samples_seen += 1;
+        // A flagged sample (issue 13: e.g. counts beyond the ADC) is no
+        // point of the live traces; it is recorded as received.
+        if s.flags != 0 {
+            return;
+        }
         self.t_s.push_back(s.t_s);
         self.line_m.push_back(s.line_m);
         self.force_total_n.push_back(s.force_n.iter().sum());
