@@ -152,6 +152,7 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
         drift_ppm: 40.0,
         tow_force: 0.0,
         dynamics: "forward".into(),
+        content_faults: Default::default(),
     };
     let cfg = crate::cli::sim_config(Technique::T1, 1, &faults)?;
     let sim =
