@@ -266,6 +266,8 @@ struct Worker {
     /// The IMUs of the run recording now, and their simulators in demo mode.
     imu: Option<crate::run::imu::ImuRecorder>,
     imu_sims: Vec<crate::sim::shimmer::ShimmerSimulator>,
+    /// The run's write failure was sent to the UI (once per run).
+    failure_sent: bool,
 }
 
 impl Worker {
@@ -299,6 +301,7 @@ impl Worker {
             last_sync: None,
             imu: None,
             imu_sims: Vec::new(),
+            failure_sent: false,
         }
     }
 
@@ -348,6 +351,7 @@ impl Worker {
             && let Some(f) = crate::run::disk::poll_failure(&self.ctl.station, self.imu.as_ref())
         {
             // Nothing more can be written: stop now, keeping what was.
+            self.failure_sent = true;
             self.out.send(RigEvent::WriteFailed(Box::new(f)));
             self.stop();
             self.state();
@@ -561,6 +565,7 @@ impl Worker {
                 self.imu = rec;
                 self.imu_sims = sims;
             }
+            self.failure_sent = false;
             self.out.send(RigEvent::Recording(dir));
         }
     }
@@ -568,8 +573,9 @@ impl Worker {
     fn stop_imus(&mut self) {
         if self.imu.is_some() || !self.imu_sims.is_empty() {
             if let Some(f) = crate::run::imu::stop_for_record(self.imu.take())
-                && self.ctl.station.write_failure().is_none()
+                && !self.failure_sent
             {
+                self.failure_sent = true;
                 // Refused as the IMUs closed: the run is cut there too.
                 self.ctl.station.report_failure(f.clone());
                 self.out.send(RigEvent::WriteFailed(Box::new(f)));
