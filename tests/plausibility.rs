@@ -548,3 +548,54 @@ fn a_clean_shimmer_stream_drops_nothing() {
     assert_eq!(samples.len() as u64, sim.record().packets_sent);
     assert_all_possible(&samples);
 }
+
+/// A requested IMU that dies mid-run (a `poolside sim shimmer` whose link
+/// goes 4 s after it starts and never comes back): the run keeps the other
+/// devices and what the IMU sent, run.json says it failed, exit 1.
+#[test]
+fn an_imu_that_dies_mid_run_is_a_failure() {
+    use std::io::BufRead as _;
+    let root = common::scratch("imu-died");
+    let mut sim = std::process::Command::new(common::bin())
+        .args([
+            "sim",
+            "shimmer",
+            "--segment",
+            "shank",
+            "--disconnect-after",
+            "4",
+        ])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(sim.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let imu = format!("shank={}", line.trim());
+    let (code, run, stderr) = record(
+        &root.join("2026-12-18_id"),
+        &["--duration", "7", "--imu", imu.as_str()],
+    );
+    drop(sim.stdin.take());
+    let _ = sim.wait();
+    println!("exit {code:?}\n{stderr}");
+    assert_eq!(code, Some(1), "{stderr}");
+    let meta = RunMeta::load(&run).unwrap();
+    assert_eq!(meta.status, RunStatus::Complete);
+    assert!(meta.daq.as_ref().unwrap().samples > 5000);
+    let x = &meta.imu[0];
+    let f = x.failed.as_deref().expect("the failure is in run.json");
+    println!("{x:?}");
+    assert!(
+        f.contains("dropped out") || f.contains("did not start"),
+        "{f}"
+    );
+    if f.contains("dropped out") {
+        assert!(x.packets > 0, "{x:?}");
+        assert!(run.join("imu_shank.csv").exists());
+    }
+    assert!(meta.warnings.iter().any(|w| w.starts_with("IMU failed: ")));
+    let _ = std::fs::remove_dir_all(&root);
+}
