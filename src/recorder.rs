@@ -1002,6 +1002,7 @@ mod tests {
             analog: [0; crate::protocol::daq::MAX_ANALOG],
             line_m: seq as f64 * 1e-3,
             force_n: [1.0, 2.0, 3.0],
+            flags: 0,
         }
     }
 
