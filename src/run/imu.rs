@@ -938,95 +938,6 @@ pub fn stop_for_record(rec: Option<ImuRecorder>) -> Option<WriteFailure> {
     alarm.and_then(|a| a.get())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::acquisition::shimmer::ImuDeviceInfo;
-    use crate::run::disk::FaultyDisk;
-
-    /// Two IMU files on a disk that takes 60 kB: the first refused row
-    /// raises the IMU alarm, both files stop at whole rows, and the
-    /// summary's write errors say what was kept.
-    #[test]
-    fn a_refused_imu_row_raises_the_alarm_and_keeps_whole_rows() {
-        let dir = std::env::temp_dir().join(format!("poolside-imu-disk-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let disk = FaultyDisk::new(60_000);
-        let clock = SessionClock::start();
-        let alarm = WriteAlarm::default();
-        let (tx, rx) = crossbeam_channel::bounded(1 << 16);
-        let seam = WriterSeam {
-            clock,
-            alarm: alarm.clone(),
-            open: disk.opener(),
-        };
-        let d = dir.clone();
-        let writer = std::thread::spawn(move || {
-            writer_loop(d, rx, FilterSettings::default(), Default::default(), seam)
-        });
-        let segments = [ImuSegment::Shank, ImuSegment::Thigh];
-        for segment in segments {
-            tx.send(ImuEvent::Connected {
-                segment,
-                at_s: 0.0,
-                device: ImuDeviceInfo {
-                    firmware: "test".into(),
-                    rate_hz: 512.0,
-                    sampling_ticks: 64,
-                    channels: vec!["accel_ln_x".into()],
-                    config_bytes: [0; 4],
-                    gyro_range_dps: 500,
-                    accel_wr_range_g: 2,
-                },
-            })
-            .unwrap();
-        }
-        for i in 0..2000u64 {
-            if i % 20 == 0 {
-                // Paced, so the flush by time writes during the stream.
-                std::thread::sleep(std::time::Duration::from_millis(1));
-            }
-            for segment in segments {
-                tx.send(ImuEvent::Sample(ImuSample {
-                    segment,
-                    device_ticks: i * 64,
-                    device_s: i as f64 / 512.0,
-                    arrival_s: i as f64 / 512.0,
-                    t_s: i as f64 / 512.0,
-                    raw: vec![i as i32],
-                    units: KinematicSample {
-                        accel_ln_m_s2: Some([0.1, 0.2, 9.8]),
-                        gyro_rad_s: Some([0.01, 0.02, 0.03]),
-                        ..Default::default()
-                    },
-                }))
-                .unwrap();
-            }
-        }
-        drop(tx);
-        let out = writer.join().unwrap();
-        let f = alarm.get().expect("the IMU alarm");
-        assert!(f.no_space && f.file.starts_with("imu_"), "{f:?}");
-        assert!(
-            out.errors.iter().any(|e| e.contains("kept")),
-            "{:?}",
-            out.errors
-        );
-        for segment in segments {
-            let text = std::fs::read_to_string(dir.join(imu_file_name(segment))).unwrap();
-            assert!(text.ends_with('\n'));
-            let fields = text.lines().next().unwrap().split(',').count();
-            assert!(text.lines().all(|l| l.split(',').count() == fields));
-            if f.file == imu_file_name(segment) {
-                assert_eq!(text.lines().count() as u64, f.rows_kept + 1);
-            }
-        }
-        assert!(!dir.join(crate::run::disk::IMU_RESERVE_FILE).exists());
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
-}
-
 /// One `imu_<segment>.csv` read back: the series on the refit clock.
 struct RecoveredSensor {
     segment: ImuSegment,
@@ -1225,4 +1136,93 @@ pub fn recover(run_dir: &Path, write: bool) -> Result<Option<ImuSummary>, StoreE
         write_json_atomic(&run_dir.join(IMU_SUMMARY_FILE), &summary)?;
     }
     Ok(Some(summary))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::acquisition::shimmer::ImuDeviceInfo;
+    use crate::run::disk::FaultyDisk;
+
+    /// Two IMU files on a disk that takes 60 kB: the first refused row
+    /// raises the IMU alarm, both files stop at whole rows, and the
+    /// summary's write errors say what was kept.
+    #[test]
+    fn a_refused_imu_row_raises_the_alarm_and_keeps_whole_rows() {
+        let dir = std::env::temp_dir().join(format!("poolside-imu-disk-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let disk = FaultyDisk::new(60_000);
+        let clock = SessionClock::start();
+        let alarm = WriteAlarm::default();
+        let (tx, rx) = crossbeam_channel::bounded(1 << 16);
+        let seam = WriterSeam {
+            clock,
+            alarm: alarm.clone(),
+            open: disk.opener(),
+        };
+        let d = dir.clone();
+        let writer = std::thread::spawn(move || {
+            writer_loop(d, rx, FilterSettings::default(), Default::default(), seam)
+        });
+        let segments = [ImuSegment::Shank, ImuSegment::Thigh];
+        for segment in segments {
+            tx.send(ImuEvent::Connected {
+                segment,
+                at_s: 0.0,
+                device: ImuDeviceInfo {
+                    firmware: "test".into(),
+                    rate_hz: 512.0,
+                    sampling_ticks: 64,
+                    channels: vec!["accel_ln_x".into()],
+                    config_bytes: [0; 4],
+                    gyro_range_dps: 500,
+                    accel_wr_range_g: 2,
+                },
+            })
+            .unwrap();
+        }
+        for i in 0..2000u64 {
+            if i % 20 == 0 {
+                // Paced, so the flush by time writes during the stream.
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            for segment in segments {
+                tx.send(ImuEvent::Sample(ImuSample {
+                    segment,
+                    device_ticks: i * 64,
+                    device_s: i as f64 / 512.0,
+                    arrival_s: i as f64 / 512.0,
+                    t_s: i as f64 / 512.0,
+                    raw: vec![i as i32],
+                    units: KinematicSample {
+                        accel_ln_m_s2: Some([0.1, 0.2, 9.8]),
+                        gyro_rad_s: Some([0.01, 0.02, 0.03]),
+                        ..Default::default()
+                    },
+                }))
+                .unwrap();
+            }
+        }
+        drop(tx);
+        let out = writer.join().unwrap();
+        let f = alarm.get().expect("the IMU alarm");
+        assert!(f.no_space && f.file.starts_with("imu_"), "{f:?}");
+        assert!(
+            out.errors.iter().any(|e| e.contains("kept")),
+            "{:?}",
+            out.errors
+        );
+        for segment in segments {
+            let text = std::fs::read_to_string(dir.join(imu_file_name(segment))).unwrap();
+            assert!(text.ends_with('\n'));
+            let fields = text.lines().next().unwrap().split(',').count();
+            assert!(text.lines().all(|l| l.split(',').count() == fields));
+            if f.file == imu_file_name(segment) {
+                assert_eq!(text.lines().count() as u64, f.rows_kept + 1);
+            }
+        }
+        assert!(!dir.join(crate::run::disk::IMU_RESERVE_FILE).exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
