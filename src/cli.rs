@@ -907,7 +907,8 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
     };
     // Files deleted, emptied or cut after the run was closed.
     let damage = match state {
-        OpenState::Recording => Vec::new(),
+        // Nothing derived is on disk yet: there is nothing to check against.
+        OpenState::Recording | OpenState::RecoveredReadOnly => Vec::new(),
         _ => crate::run::verify::check_run_files(dir, &meta),
     };
     if damage.is_empty() {

@@ -188,10 +188,21 @@ impl Database {
 
     pub fn open_with(path: &Path, patience: Patience) -> Result<Self, String> {
         let path = absolute_path(path);
-        match Self::open_checked(&path, patience) {
-            Ok(db) => Ok(db),
-            Err((e, true)) => Self::rebuild(&path, patience, &e),
-            Err((e, false)) => Err(e),
+        let mut tries = 0;
+        loop {
+            match Self::open_checked(&path, patience) {
+                Ok(db) => return Ok(db),
+                // Another process may be creating the file this instant
+                // (its first page half-written): only a file that stays
+                // unreadable is set aside, else that process's rows would
+                // go to the file set aside.
+                Err((_, true)) if tries < 3 => {
+                    tries += 1;
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+                Err((e, true)) => return Self::rebuild(&path, patience, &e),
+                Err((e, false)) => return Err(e),
+            }
         }
     }
 

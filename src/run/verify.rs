@@ -116,7 +116,11 @@ pub fn check_run_files(dir: &Path, meta: &RunMeta) -> Vec<String> {
                             // Rows less the header; a cut last row counts.
                             let rows = b.split(|&c| c == b'\n').filter(|l| !l.is_empty()).count();
                             let rows = rows.saturating_sub(1) as u64;
-                            if rows < x.samples {
+                            // After a write failure imu.json also counts
+                            // the rows that were waiting when the disk
+                            // refused (run.json's write_failure says how
+                            // many were lost).
+                            if rows < x.samples && meta.write_failure.is_none() {
                                 out.push(format!(
                                     "{} holds {rows} rows, imu.json says {} samples",
                                     x.file, x.samples
