@@ -616,3 +616,63 @@ fn stages(dir: &std::path::Path, repeats: usize) -> Result<(), String> {
     }
     Ok(())
 }
+
+/// `poolside bench fuzz`: every target (or one), a line of figures each;
+/// with `replay`, one saved input through one target outside the harness.
+pub fn fuzz(
+    target: &str,
+    inputs: u64,
+    seed: u64,
+    save: &std::path::Path,
+    replay: Option<&std::path::Path>,
+) -> Result<(), String> {
+    use crate::fuzz::{TARGETS, find_target, run_target, target_names};
+    let unknown = || {
+        format!(
+            "unknown fuzz target '{target}' (targets: all, {})",
+            target_names().join(", ")
+        )
+    };
+    if let Some(p) = replay {
+        let t = find_target(target).ok_or_else(unknown)?;
+        let bytes = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let outcome = crate::fuzz::replay(t, &bytes)?;
+        println!("{}: {} bytes, {outcome:?}", t.name, bytes.len());
+        return Ok(());
+    }
+    let chosen: Vec<&crate::fuzz::Target> = if target == "all" {
+        TARGETS.iter().collect()
+    } else {
+        vec![find_target(target).ok_or_else(unknown)?]
+    };
+    if !crate::fuzz::allocation_tracked() {
+        println!("(allocation sizes not tracked: TrackingAlloc is not the global allocator)");
+    }
+    let mut findings = 0u64;
+    for t in chosen {
+        let r = run_target(t, inputs, seed, save);
+        println!("{}", r.line());
+        if let Some(m) = &r.first_panic {
+            println!("  first panic: {m}");
+        }
+        for p in r.saved.iter().chain(&r.big_alloc_saved) {
+            println!("  input saved: {}", p.display());
+        }
+        if let Some(p) = &r.slowest_saved {
+            println!("  slowest input saved: {}", p.display());
+        }
+        for e in &r.errors {
+            println!("  error: {e}");
+        }
+        if !r.clean() {
+            findings += 1;
+        }
+    }
+    if findings > 0 {
+        return Err(format!(
+            "{findings} target(s) panicked, hung or over-allocated; inputs in {} (replay with --replay FILE)",
+            save.display()
+        ));
+    }
+    Ok(())
+}

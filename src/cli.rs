@@ -303,6 +303,25 @@ pub enum BenchWhich {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Fuzzes the decoders and file readers with mutated inputs (see
+    /// docs/fuzzing.md); exits non-zero on any panic, hang or huge
+    /// allocation, saving the input.
+    Fuzz {
+        /// A target name, or `all`.
+        #[arg(long, default_value = "all")]
+        target: String,
+        /// Inputs per target.
+        #[arg(long, default_value_t = 100_000, value_parser = crate::cli_values::fuzz_inputs)]
+        inputs: u64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Where panicking (or slow, or over-allocating) inputs are saved.
+        #[arg(long, default_value = "fuzz-findings")]
+        save: PathBuf,
+        /// Run one saved input through the target, panic and all.
+        #[arg(long)]
+        replay: Option<PathBuf>,
+    },
 }
 
 /// Runs a command; `Err` carries the plain-words message for the user.
@@ -389,6 +408,16 @@ pub fn run(cli: Cli) -> Result<(), String> {
             root.as_deref(),
             out.as_deref(),
         ),
+        Some(Command::Bench {
+            which:
+                BenchWhich::Fuzz {
+                    target,
+                    inputs,
+                    seed,
+                    save,
+                    replay,
+                },
+        }) => crate::bench::fuzz(&target, inputs, seed, &save, replay.as_deref()),
     }
 }
 

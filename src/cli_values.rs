@@ -123,6 +123,15 @@ pub fn daq_rate_hz(s: &str) -> Result<u16, String> {
     Ok(x as u16)
 }
 
+/// Fuzz inputs per target: a whole number, 1 to 10^12.
+pub fn fuzz_inputs(s: &str) -> Result<u64, String> {
+    let x = within(s, 1.0, 1e12, " inputs")?;
+    if x.fract() != 0.0 {
+        return Err(format!("{x} is not a whole number of inputs"));
+    }
+    Ok(x as u64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -141,6 +150,10 @@ mod tests {
         assert!(pixels("640.5").is_err());
         assert_eq!(pixels("640").unwrap(), 640);
         assert!(share("1.5").is_err());
+        for bad in ["NaN", "0", "-5", "1e13", "2.5", "x"] {
+            assert!(fuzz_inputs(bad).is_err(), "{bad}");
+        }
+        assert_eq!(fuzz_inputs("1e7").unwrap(), 10_000_000);
         let m = duration_s("1e308").unwrap_err();
         assert!(m.contains("86400"), "{m}");
     }

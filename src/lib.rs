@@ -18,6 +18,7 @@ pub mod cli;
 pub mod cli_solve;
 pub mod cli_values;
 pub mod clock;
+pub mod fuzz;
 pub mod model;
 pub mod protocol;
 pub mod recorder;

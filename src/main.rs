@@ -1,6 +1,11 @@
 use clap::Parser;
 use std::process::ExitCode;
 
+// The system allocator, noting the largest single request, so that
+// `poolside bench fuzz` can flag an input that asks for gigabytes.
+#[global_allocator]
+static ALLOC: poolside::fuzz::TrackingAlloc = poolside::fuzz::TrackingAlloc;
+
 fn main() -> ExitCode {
     let cli = poolside::cli::Cli::parse();
     // No subcommand: the desktop app (demo mode on simulated devices).

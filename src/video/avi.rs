@@ -316,6 +316,11 @@ impl AviReader {
         let mut frames = Vec::new();
         let mut repaired = false;
         if let Some((at, size)) = idx1 {
+            // A damaged size can claim 4 GiB: check it against the file
+            // before allocating.
+            if at + size as u64 > file_len {
+                return Err(fmt("truncated index"));
+            }
             file.seek(SeekFrom::Start(at)).map_err(io)?;
             let mut idx = vec![0u8; size as usize];
             file.read_exact(&mut idx)
@@ -371,10 +376,19 @@ impl AviReader {
             index,
             count: self.frames.len(),
         })?;
-        let mut buf = vec![0u8; len as usize];
+        // The length comes from the file (a damaged index can claim 4 GiB):
+        // read what is there, growing the buffer with the data.
+        let mut buf = Vec::new();
         self.file
             .seek(SeekFrom::Start(at))
-            .and_then(|_| self.file.read_exact(&mut buf))
+            .and_then(|_| (&mut self.file).take(len as u64).read_to_end(&mut buf))
+            .and_then(|n| {
+                if n == len as usize {
+                    Ok(())
+                } else {
+                    Err(std::io::ErrorKind::UnexpectedEof.into())
+                }
+            })
             .map_err(|e| AviError::Io {
                 path: self.path.clone(),
                 source: e,
@@ -482,6 +496,37 @@ mod tests {
         assert!(r.repaired);
         assert_eq!(r.frame_count(), 9);
         assert_eq!(r.read_jpeg(8).unwrap(), frames[8]);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// Found by `poolside bench fuzz --target avi`: an index size or a
+    /// frame length claiming 4 GiB was allocated before it was read.
+    #[test]
+    fn sizes_claiming_gigabytes_are_errors() {
+        let d = tmp("huge");
+        let p = d.join("v.avi");
+        let mut w = AviWriter::create(&p, 32, 24, 25, 1).unwrap();
+        for k in 0..3 {
+            w.push(&frame(k)).unwrap();
+        }
+        w.finish().unwrap();
+        let good = std::fs::read(&p).unwrap();
+        let idx1 = good.windows(4).rposition(|w| w == b"idx1").unwrap();
+        let mut bad = good.clone();
+        bad[idx1 + 4..idx1 + 8].copy_from_slice(&u32::MAX.to_le_bytes());
+        std::fs::write(&p, &bad).unwrap();
+        let e = AviReader::open(&p).unwrap_err().to_string();
+        assert!(e.contains("truncated index"), "{e}");
+        // The second entry's length: 4 GiB - 1.
+        let mut bad = good;
+        let len_at = idx1 + 8 + 16 + 12;
+        bad[len_at..len_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
+        std::fs::write(&p, &bad).unwrap();
+        let mut r = AviReader::open(&p).unwrap();
+        assert_eq!(r.frame_count(), 3);
+        assert!(r.read_jpeg(0).is_ok());
+        assert!(r.read_jpeg(1).is_err());
+        assert!(r.read_jpeg(2).is_ok());
         std::fs::remove_dir_all(&d).unwrap();
     }
 

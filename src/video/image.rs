@@ -100,12 +100,23 @@ impl RgbImage {
         use zune_jpeg::zune_core::options::DecoderOptions;
         let opts = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB);
         let mut d = JpegDecoder::new_with_options(bytes, opts);
-        let data = d
-            .decode()
-            .map_err(|e| ImageError::Decode(format!("{e:?}")))?;
-        let (w, h) = d
-            .dimensions()
-            .ok_or_else(|| ImageError::Decode("no dimensions".into()))?;
+        // zune-jpeg 0.4 asserts (panics) on some damaged files, e.g. a
+        // chroma sampling factor of 1×4 (found by `poolside bench fuzz
+        // --target avi`): a damaged frame is an error, not a dead thread.
+        let decoded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let data = d
+                .decode()
+                .map_err(|e| ImageError::Decode(format!("{e:?}")))?;
+            let (w, h) = d
+                .dimensions()
+                .ok_or_else(|| ImageError::Decode("no dimensions".into()))?;
+            Ok((w, h, data))
+        }));
+        let (w, h, data) = decoded.unwrap_or_else(|_| {
+            Err(ImageError::Decode(
+                "the decoder failed on damaged data".into(),
+            ))
+        })?;
         Self::from_raw(w, h, data)
     }
 
@@ -149,6 +160,20 @@ impl RgbImage {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Found by the fuzzer: a frame whose SOF gives the second component
+    /// sampling 1×4 made zune-jpeg's upsampler assert.
+    #[test]
+    fn a_damaged_sampling_factor_is_an_error_not_a_panic() {
+        let mut j = RgbImage::new(16, 16).encode_jpeg(60).unwrap();
+        let sof = j.windows(2).position(|w| w == [0xFF, 0xC0]).unwrap();
+        // FFC0, length (2), precision, height (2), width (2), count, then
+        // (id, sampling, table) per component.
+        assert_eq!(j[sof + 9], 3);
+        j[sof + 10 + 3 + 1] = 0x14;
+        let e = RgbImage::decode_jpeg(&j).unwrap_err();
+        assert!(e.to_string().contains("JPEG decoding failed"), "{e}");
+    }
 
     #[test]
     fn jpeg_round_trip_is_close() {
