@@ -1675,6 +1675,7 @@ mod seeds {
             analog: [5, -6, 700, -32768, 32767, 0, 1, 2],
             line_m: 0.9426 + k as f64 * 6.284e-4,
             force_n: [150.0 + k as f64 * 0.01, -6.25, 10485.75],
+            flags: 0,
         }
     }
 
@@ -1846,6 +1847,7 @@ mod seeds {
                     reconnected_at_s: Some(9.0),
                 }),
                 reader: Default::default(),
+                ..Default::default()
             }),
             summary: RunSummary {
                 mean_velocity_m_s: Some(1.8),
@@ -1891,6 +1893,7 @@ mod seeds {
                 led_roi: Some([10, 20, 8, 8]),
                 led_correlation: Some(0.98),
                 led_pairs: vec![(1.0, 0.963, true), (2.0, 1.962, false)],
+                ..Default::default()
             }),
             recovery: None,
             cut: None,
