@@ -10,9 +10,9 @@
 //! when there is one), which is the path a user's file takes.
 //!
 //! Each input runs under `catch_unwind`; a panic is counted and its input
-//! saved for replay ([`replay`]). The slowest input is timed and saved
-//! when it passes [`SLOW_INPUT_S`]; a watchdog saves an input that runs
-//! past [`HANG_S`]. With [`TrackingAlloc`] as the global allocator (the
+//! saved for replay ([`replay`]). The slowest input is timed, run again,
+//! and saved when it is still slower than [`SLOW_INPUT_S`]; a watchdog
+//! saves an input that runs past [`HANG_S`]. With [`TrackingAlloc`] as the global allocator (the
 //! binary and `tests/fuzz.rs` install it) the largest single allocation of
 //! each input is measured and an input asking for more than
 //! [`ALLOC_LIMIT_BYTES`] is a finding too: a header that claims gigabytes
@@ -546,6 +546,9 @@ pub struct FuzzReport {
     /// Saved panicking inputs (the first few).
     pub saved: Vec<PathBuf>,
     pub slowest_s: f64,
+    /// The slowest input run again (best of three): a stall of the
+    /// machine shows as a large `slowest_s` and a small figure here.
+    pub slowest_again_s: f64,
     /// Saved when slower than [`SLOW_INPUT_S`].
     pub slowest_saved: Option<PathBuf>,
     /// Inputs the watchdog found running past [`HANG_S`].
@@ -575,7 +578,7 @@ impl FuzzReport {
                 format!("{:.1} KiB", b as f64 / 1024.0)
             });
         format!(
-            "{:<20} {:>10} inputs in {:>7.1} s = {:>8.0}/s  ({} accepted, {} rejected)  panics {}  hangs {}  slowest {:.3} ms  largest allocation {} ({} over {} MiB)",
+            "{:<20} {:>10} inputs in {:>7.1} s = {:>8.0}/s  ({} accepted, {} rejected)  panics {}  hangs {}  slowest {:.3} ms ({:.3} ms run again)  largest allocation {} ({} over {} MiB)",
             self.target,
             self.inputs,
             self.elapsed_s,
@@ -585,6 +588,7 @@ impl FuzzReport {
             self.panics,
             self.hangs,
             self.slowest_s * 1e3,
+            self.slowest_again_s * 1e3,
             alloc,
             self.big_allocs,
             ALLOC_LIMIT_BYTES >> 20
@@ -791,12 +795,23 @@ pub fn fuzz(c: Campaign<'_>, mut target: impl FnMut(&[u8]) -> Outcome) -> FuzzRe
         }
         rep.inputs += 1;
     }
+    // A busy machine stalls any input now and then: the slowest is run
+    // again, and only an input that is slow again is a finding.
+    if rep.inputs > 0 {
+        rep.slowest_again_s = (0..3)
+            .map(|_| {
+                let t0 = Instant::now();
+                let _ = panic::catch_unwind(AssertUnwindSafe(|| target(&slowest)));
+                t0.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min);
+    }
     drop(hook);
     rep.elapsed_s = origin.elapsed().as_secs_f64();
     cur.done.store(true, Ordering::Relaxed);
     let _ = dog.join();
     rep.hangs = cur.hangs.load(Ordering::Relaxed);
-    if rep.slowest_s > SLOW_INPUT_S {
+    if rep.slowest_again_s > SLOW_INPUT_S {
         match save(&c.save_dir, &format!("slow-{}.bin", c.name), &slowest) {
             Ok(p) => rep.slowest_saved = Some(p),
             Err(e) => rep.errors.push(e),
@@ -1098,6 +1113,8 @@ fn daq_frames(v: &[u8]) -> Vec<usize> {
 
 /// A boundary value into a field of one DAQ frame: kind, length, or a
 /// payload word (counts, timestamp, sequence).
+// A `StructureOp`, whose inputs may grow; this one only overwrites.
+#[allow(clippy::ptr_arg)]
 fn daq_field(v: &mut Vec<u8>, rng: &mut SplitMix64) {
     let frames = daq_frames(v);
     if frames.is_empty() {
@@ -1117,6 +1134,8 @@ fn daq_field(v: &mut Vec<u8>, rng: &mut SplitMix64) {
 /// Recomputes the CRC of every whole frame most of the time, so mutated
 /// contents pass the checksum and reach the message parsers (a device
 /// that lies with valid checksums).
+// A `StructureOp`, whose inputs may grow; this one only overwrites.
+#[allow(clippy::ptr_arg)]
 fn daq_fix_crcs(v: &mut Vec<u8>, rng: &mut SplitMix64) {
     use crate::protocol::daq::{CRC_LEN, HEADER_LEN, MAX_PAYLOAD, SYNC, crc16};
     if rng.one_in(4) {
@@ -1142,6 +1161,8 @@ fn daq_fix_crcs(v: &mut Vec<u8>, rng: &mut SplitMix64) {
 
 /// A boundary value into an AVI field: a chunk size, the header's frame
 /// size, the stream's rate and scale, an index entry's offset or length.
+// A `StructureOp`, whose inputs may grow; this one only overwrites.
+#[allow(clippy::ptr_arg)]
 fn avi_field(v: &mut Vec<u8>, rng: &mut SplitMix64) {
     const IDS: [&[u8; 4]; 8] = [
         b"RIFF", b"LIST", b"avih", b"strh", b"strf", b"movi", b"idx1", b"00dc",
@@ -1293,8 +1314,8 @@ mod run {
         };
         // The decoder matches replies to commands in order. Mostly all are
         // pending from the start; a quarter of the inputs have them sent
-        // one by one as the last is answered (sometimes early: a retry),
-        // with small reads while setting up. Then reads of any size.
+        // one by one as the last is answered (sometimes early: a retry).
+        // Then reads of any size.
         let mut rng = SplitMix64::new(h);
         if h & 6 != 0 {
             for cmd in &script {
@@ -1309,8 +1330,10 @@ mod run {
                 dec.expect(&script[next_cmd]);
                 next_cmd += 1;
             }
+            // One byte at a time while setting up, so that each command is
+            // sent before its reply is read.
             let n = if setting_up {
-                1 + rng.below(16)
+                1
             } else {
                 match rng.below(4) {
                     0 => 1,

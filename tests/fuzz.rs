@@ -155,6 +155,7 @@ fn the_engine_times_slow_inputs_and_flags_huge_allocations() {
     );
     assert_eq!(r.panics, 0);
     assert!(r.slowest_s >= 0.003, "{}", r.line());
+    assert!(r.slowest_again_s >= 0.003, "{}", r.line());
     assert!(r.big_allocs > 0, "{}", r.line());
     assert!(r.largest_alloc_bytes.unwrap() > ALLOC_LIMIT_BYTES);
     assert!(!r.clean());
