@@ -455,7 +455,14 @@ fn shimmer_corruption_at_one_percent_stores_nothing_impossible() {
     assert!(rec.corrupted.len() > 500, "the fault was not exercised");
     assert_all_possible(&samples);
     assert!(stats.out_of_range_packets > 50, "{stats:?}");
-    assert_eq!(stats.lost_packets, missing);
+    // `missing` sees only the gaps between stored samples; the reader also
+    // counts a gap before packets it then dropped as impossible, which can
+    // fall after the last stored one (seen: 1 in some runs, by timing).
+    assert!(
+        (missing..=missing + 2).contains(&stats.lost_packets),
+        "lost {} for {missing} missing between stored samples",
+        stats.lost_packets
+    );
     assert!(missing <= rec.corrupted.len() as u64 + rec.dropped.len() as u64);
     assert!(samples.len() > 8 * 512 * 6 / 10);
     assert_on_the_clock(&samples, &stats);
