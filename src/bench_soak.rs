@@ -143,18 +143,7 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
     };
     let session = SessionDir::open_or_create(&session_path).map_err(|e| e.to_string())?;
     let (units, cal_ref) = crate::cli::choose_calibration(&session, None)?;
-    let faults = SimFaults {
-        corrupt_rate: 0.0,
-        drop_rate: 0.0,
-        disconnect_after: None,
-        reconnect_after: None,
-        clock_offset: 3.7,
-        drift_ppm: 40.0,
-        tow_force: 0.0,
-        dynamics: "forward".into(),
-        content_faults: Default::default(),
-    };
-    let cfg = crate::cli::sim_config(Technique::T1, 1, &faults)?;
+    let cfg = crate::cli::sim_config(Technique::T1, 1, &SimFaults::default())?;
     let sim =
         DaqSimulator::spawn(cfg).map_err(|e| format!("could not start the DAQ simulator: {e}"))?;
     let clock = SessionClock::start();
@@ -166,9 +155,6 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
     let mut station = Station::start(clock, reader, units).map_err(|e| format!("DAQ: {e}"))?;
     let cam = CameraArgs {
         fps: s.fps,
-        width: 640,
-        height: 480,
-        noise: 2.0,
         ..Default::default()
     };
     crate::cli::start_camera(&cam, true, 1, Some(&sim), &mut station)?;
@@ -325,5 +311,53 @@ fn remove_run(dir: &Path) {
     // Only folders this soak made: a run.json of an athlete called SOAK.
     if RunMeta::load(dir).is_ok_and(|m| m.athlete_id == "SOAK") {
         let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run_at(at_s: f64, rss_mib: f64) -> SoakRun {
+        SoakRun {
+            number: 0,
+            at_s,
+            daq_samples: 0,
+            daq_missing: 0,
+            video_frames: 0,
+            video_dropped: 0,
+            imu_packets: 0,
+            imu_lost: 0,
+            warnings: 0,
+            after: Resources {
+                rss_mib,
+                open_fds: 9,
+                threads: 5,
+            },
+        }
+    }
+
+    /// The baseline is the runs of the 5 minutes after the warm-up, never
+    /// the last run; growth is measured from their mean to the last.
+    #[test]
+    fn growth_is_judged_from_the_runs_after_the_warm_up() {
+        let runs: Vec<SoakRun> = (1..=20)
+            .map(|k| run_at(60.0 * k as f64, if k < 5 { 10.0 * k as f64 } else { 100.0 }))
+            .chain([run_at(1260.0, 115.0)])
+            .collect();
+        let base = baseline_runs(&runs, 300.0);
+        assert_eq!(
+            base.iter().map(|r| r.at_s).collect::<Vec<_>>(),
+            [300.0, 360.0, 420.0, 480.0, 540.0]
+        );
+        let g = growth_percent(base, &runs, |r| r.rss_mib).unwrap();
+        assert!((g - 15.0).abs() < 1e-9, "{g}");
+        assert_eq!(
+            growth_percent(base, &runs, |r| r.open_fds as f64),
+            Some(0.0)
+        );
+        // Too short: no baseline, no verdict.
+        assert!(baseline_runs(&runs[..4], 300.0).is_empty());
+        assert_eq!(growth_percent(&[], &runs, |r| r.rss_mib), None);
     }
 }
