@@ -11,6 +11,7 @@ use crate::run::store::{CalibrationRef, DaqTable, RunMeta, SessionDir};
 use crate::sim::daq::{DaqSimConfig, DaqSimulator};
 use crate::sim::rng::Rng;
 use crate::sim::swimmer::{SwimmerParams, Technique};
+use crate::text::terminal_safe;
 use clap::{Args, Parser, Subcommand};
 use std::io::BufRead;
 use std::path::PathBuf;
@@ -58,6 +59,29 @@ pub enum Command {
         #[command(subcommand)]
         which: BenchWhich,
     },
+}
+
+/// Options as the command line gives them when none is typed: the one
+/// source of the defaults for the app's rig, `demo` and the benches.
+fn command_line_defaults<T: Args>() -> T {
+    #[derive(Parser)]
+    struct Only<T: Args> {
+        #[command(flatten)]
+        options: T,
+    }
+    Only::<T>::parse_from(["poolside"]).options
+}
+
+impl Default for SimFaults {
+    fn default() -> Self {
+        command_line_defaults()
+    }
+}
+
+impl Default for CameraArgs {
+    fn default() -> Self {
+        command_line_defaults()
+    }
 }
 
 #[derive(Args, Debug, Clone)]
@@ -155,7 +179,7 @@ pub struct RecordArgs {
     pub camera: CameraArgs,
 }
 
-#[derive(Args, Debug, Clone, Default)]
+#[derive(Args, Debug, Clone)]
 pub struct CameraArgs {
     /// A real camera by index (overrides the synthetic one of --simulate).
     #[arg(long)]
@@ -537,24 +561,8 @@ fn demo(root: PathBuf, duration: f64) -> Result<(), String> {
         imus: Vec::new(),
         sim_imus: false,
         continue_without_failed_devices: false,
-        camera: CameraArgs {
-            fps: 50.0,
-            width: 640,
-            height: 480,
-            noise: 2.0,
-            ..Default::default()
-        },
-        faults: SimFaults {
-            corrupt_rate: 0.0,
-            drop_rate: 0.0,
-            disconnect_after: None,
-            reconnect_after: None,
-            clock_offset: 3.7,
-            drift_ppm: 40.0,
-            tow_force: 0.0,
-            dynamics: "forward".into(),
-            content_faults: Vec::new(),
-        },
+        camera: CameraArgs::default(),
+        faults: SimFaults::default(),
     };
     let dir = record(&args)?;
     inspect(&dir)?;
@@ -1163,22 +1171,6 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
     }
 }
 
-/// `text` with every control character but the newline shown as an escape
-/// (`\x1b`, `\u{9b}`), so that printing it cannot drive a terminal.
-pub fn terminal_safe(text: &str) -> String {
-    let mut s = String::with_capacity(text.len());
-    for c in text.chars() {
-        if c == '\n' || !c.is_control() {
-            s.push(c);
-        } else if (c as u32) < 0x80 {
-            s.push_str(&format!("\\x{:02x}", c as u32));
-        } else {
-            s.push_str(&format!("\\u{{{:x}}}", c as u32));
-        }
-    }
-    s
-}
-
 fn calibrate(a: &CalibrateArgs) -> Result<(), String> {
     let session = SessionDir::open_or_create(&a.session).map_err(|e| e.to_string())?;
     let mut sim = None;
@@ -1294,4 +1286,28 @@ fn sim_daq(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The app's rig, `demo` and the soak take these defaults: they are the
+    /// command line's, as `poolside record --simulate` records with them.
+    #[test]
+    fn defaults_are_the_command_lines() {
+        let c = CameraArgs::default();
+        assert_eq!((c.fps, c.width, c.height, c.noise), (50.0, 640, 480, 2.0));
+        assert_eq!(
+            (c.camera, c.no_camera, c.blur, c.frame_drop_max_run),
+            (None, false, false, 1)
+        );
+        let f = SimFaults::default();
+        assert_eq!(
+            (f.clock_offset, f.drift_ppm, f.corrupt_rate),
+            (3.7, 40.0, 0.0)
+        );
+        assert_eq!(f.dynamics, "forward");
+        assert!(f.content_faults.is_empty() && f.disconnect_after.is_none());
+    }
 }

@@ -25,5 +25,6 @@ pub mod protocol;
 pub mod recorder;
 pub mod run;
 pub mod sim;
+pub mod text;
 pub mod ui;
 pub mod video;

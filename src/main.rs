@@ -16,7 +16,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             // A message may quote a damaged file: it must not drive the terminal.
-            eprintln!("poolside: {}", poolside::cli::terminal_safe(&message));
+            eprintln!("poolside: {}", poolside::text::terminal_safe(&message));
             ExitCode::FAILURE
         }
     }

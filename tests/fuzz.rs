@@ -63,10 +63,9 @@ fn every_seed_corpus_is_read_as_written() {
     }
 }
 
-#[test]
-fn the_engine_counts_a_panic_and_saves_its_input() {
-    let save = scratch("deliberate");
-    let r = fuzz(
+/// 5000 inputs to a target that panics on any 0xFF byte.
+fn run_deliberate(save: &std::path::Path) -> poolside::fuzz::FuzzReport {
+    fuzz(
         Campaign {
             name: "deliberate",
             corpus: vec![b"abcdefgh".to_vec()],
@@ -75,7 +74,7 @@ fn the_engine_counts_a_panic_and_saves_its_input() {
             post: None,
             inputs: 5000,
             seed: 1,
-            save_dir: save.clone(),
+            save_dir: save.to_path_buf(),
         },
         |input| {
             if input.contains(&0xFF) {
@@ -83,7 +82,13 @@ fn the_engine_counts_a_panic_and_saves_its_input() {
             }
             Outcome::Accepted
         },
-    );
+    )
+}
+
+#[test]
+fn the_engine_counts_a_panic_and_saves_its_input() {
+    let save = scratch("deliberate");
+    let r = run_deliberate(&save);
     assert_eq!(r.inputs, 5000);
     assert!(r.panics > 0 && r.panics < 5000, "{}", r.line());
     assert_eq!(r.accepted + r.panics, 5000);
@@ -103,24 +108,7 @@ fn the_engine_counts_a_panic_and_saves_its_input() {
         );
     }
     // Same seed, same inputs, same findings.
-    let again = fuzz(
-        Campaign {
-            name: "deliberate",
-            corpus: vec![b"abcdefgh".to_vec()],
-            kind: InputKind::Binary,
-            structure: None,
-            post: None,
-            inputs: 5000,
-            seed: 1,
-            save_dir: save.clone(),
-        },
-        |input| {
-            if input.contains(&0xFF) {
-                panic!("found 0xFF");
-            }
-            Outcome::Accepted
-        },
-    );
+    let again = run_deliberate(&save);
     assert_eq!(again.panics, r.panics);
     assert_eq!(again.saved, r.saved);
     // The panic hook is ours again: a panic caught here still unwinds.

@@ -32,7 +32,7 @@ fn good_daq_lines(bytes: &[u8]) -> usize {
         .count()
 }
 
-fn ffprobe_frames(path: &Path) -> Option<u64> {
+fn ffprobe_frames(path: &Path) -> u64 {
     let out = Command::new("ffprobe")
         .args([
             "-v",
@@ -47,8 +47,11 @@ fn ffprobe_frames(path: &Path) -> Option<u64> {
         ])
         .arg(path)
         .output()
-        .ok()?;
-    String::from_utf8_lossy(&out.stdout).trim().parse().ok()
+        .expect("ffprobe (apt-get install ffmpeg) must be installed for this test");
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.trim()
+        .parse()
+        .unwrap_or_else(|_| panic!("ffprobe could not count the frames: {text}"))
 }
 
 #[test]
@@ -131,10 +134,11 @@ fn a_killed_and_damaged_run_is_recovered_whole() {
         "video and frame list differ by more than 100 ms at 50 fps: {v:?}"
     );
     assert!(stdout.contains("index written into the file"), "{stdout}");
-    match ffprobe_frames(&run.join("video.avi")) {
-        Some(n) => assert_eq!(n, v.frames_in_file, "ffprobe reads another count"),
-        None => println!("ffprobe not available: the player check is skipped"),
-    }
+    assert_eq!(
+        ffprobe_frames(&run.join("video.avi")),
+        v.frames_in_file,
+        "ffprobe reads another count"
+    );
     // Opened again: recovered, not recovered twice, nothing damaged.
     let (again, _) = common::ok(&["inspect", run.to_str().unwrap()]);
     assert!(
@@ -198,28 +202,18 @@ fn inspect_and_solve_tell_the_truth_about_damaged_complete_runs() {
 fn an_overloaded_camera_is_a_warning_and_no_sync_claim() {
     let root = common::scratch("overload");
     let session = root.join("2026-12-18_overload");
-    let out = common::poolside(&[
-        "record",
-        "--simulate",
-        "--session",
-        session.to_str().unwrap(),
-        "--athlete",
-        "A1",
-        "--duration",
-        "5",
-        "--zero-s",
-        "0.3",
-        "--frame-drop-rate",
-        "0.6",
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    let run = String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .last()
-        .unwrap()
-        .to_string();
-    let m = RunMeta::load(Path::new(&run)).unwrap();
+    let (run, err) = common::record_with_stderr(
+        &session,
+        &[
+            "--duration",
+            "5",
+            "--zero-s",
+            "0.3",
+            "--frame-drop-rate",
+            "0.6",
+        ],
+    );
+    let m = RunMeta::load(&run).unwrap();
     println!("{:?}\n{}", m.warnings, m.sync.reason);
     assert!(
         m.warnings.iter().any(|w| w.contains("the camera dropped")),

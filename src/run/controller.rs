@@ -553,20 +553,6 @@ fn check_video(dir: &Path, meta: &mut RunMeta, sig: &Signals, recovering: bool) 
             return;
         }
     };
-    {
-        // Players need the index a crash (or a full disk) never wrote:
-        // write it now (a whole file is left as it is; a read-only folder
-        // keeps the scan in memory, as the reader does).
-        match crate::video::avi::repair_index(&avi_path) {
-            Ok(fix) => {
-                info.index_written = fix.written;
-                info.cut_bytes = fix.cut_bytes;
-            }
-            Err(e) => meta
-                .warnings
-                .push(format!("{VIDEO_FILE}: the index could not be written: {e}")),
-        }
-    }
     let mut reader = match AviReader::open(&avi_path) {
         Ok(r) => r,
         Err(e) => {
@@ -574,14 +560,26 @@ fn check_video(dir: &Path, meta: &mut RunMeta, sig: &Signals, recovering: bool) 
             return;
         }
     };
-    // Row i must be frame i: after a damaged row (skipped) the positions
-    // shift, so the check uses the frames up to it.
-    let in_order = frames
-        .iter()
-        .enumerate()
-        .take_while(|(i, r)| r.0 == *i)
-        .count();
-    let n = reader.frame_count().min(in_order);
+    if reader.repaired {
+        // Players need the index a crash (or a full disk) never wrote:
+        // write it now. A read-only folder keeps the reader's scan.
+        match crate::video::avi::repair_index(&avi_path)
+            .and_then(|fix| Ok((fix, AviReader::open(&avi_path)?)))
+        {
+            Ok((fix, r)) => {
+                info.index_written = fix.written;
+                info.cut_bytes = fix.cut_bytes;
+                reader = r;
+            }
+            Err(e) => meta
+                .warnings
+                .push(format!("{VIDEO_FILE}: the index could not be written: {e}")),
+        }
+    }
+    // The check reads frames by position: up to a skipped damaged row.
+    let n = reader
+        .frame_count()
+        .min(super::store::in_order(&frames).len());
     info.frames = n as u64;
     info.frames_in_file = reader.frame_count() as u64;
     info.width = reader.width;

@@ -260,32 +260,28 @@ pub struct WriteFailure {
 impl WriteFailure {
     pub fn new(path: &Path, f: &AppendFailure, header_records: u64, at_s: f64) -> Self {
         Self {
-            file: path
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-            path: path.to_path_buf(),
-            error: f.message.clone(),
-            no_space: f.raw_os_error == Some(libc::ENOSPC),
-            at_s,
-            reported_s: at_s,
             rows_kept: f.records_kept.saturating_sub(header_records),
             rows_lost: f.records_lost,
             partial_bytes: f.partial_bytes,
+            ..Self::base(path, f.message.clone(), f.raw_os_error, at_s)
         }
     }
 
     /// A failure without an append (creating a file, an I/O error from
     /// elsewhere).
     pub fn from_io(path: &Path, e: &io::Error, at_s: f64) -> Self {
+        Self::base(path, os_error_text(e), e.raw_os_error(), at_s)
+    }
+
+    fn base(path: &Path, error: String, os_error: Option<i32>, at_s: f64) -> Self {
         Self {
             file: path
                 .file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default(),
             path: path.to_path_buf(),
-            error: os_error_text(e),
-            no_space: e.raw_os_error() == Some(libc::ENOSPC),
+            error,
+            no_space: os_error == Some(libc::ENOSPC),
             at_s,
             reported_s: at_s,
             ..Default::default()

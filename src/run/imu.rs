@@ -85,7 +85,12 @@ impl Default for ImuOptions {
 /// The accelerometer the filter uses: the low-noise one unless it is near
 /// its ±2.5 g end, then the wide-range one.
 pub fn pick_accel(k: &KinematicSample) -> Option<Vec3> {
-    match (k.accel_ln_m_s2, k.accel_wr_m_s2) {
+    choose_accel(k.accel_ln_m_s2, k.accel_wr_m_s2)
+}
+
+/// [`pick_accel`]'s rule on the two readings (m/s²).
+fn choose_accel(ln: Option<Vec3>, wr: Option<Vec3>) -> Option<Vec3> {
+    match (ln, wr) {
         (Some(ln), _) if ln.iter().all(|v| v.abs() < 20.0) => Some(ln),
         (_, Some(wr)) => Some(wr),
         (ln, None) => ln,
@@ -588,28 +593,7 @@ fn finish_run(
         .filter(|(_, t)| !t.series.is_empty())
         .map(|(s, t)| (*s, &t.series))
         .collect();
-    let (angles, calibration, angles_error) = match angles_from_sensors(
-        &refs,
-        options.angles_rate_hz,
-        options.filter,
-        &options.still,
-    ) {
-        Ok((a, c)) => {
-            write_atomic(&run_dir.join(IMU_ANGLES_FILE), a.to_csv().as_bytes())?;
-            (
-                Some(ImuAnglesInfo {
-                    file: IMU_ANGLES_FILE.into(),
-                    samples: a.len(),
-                    rate_hz: options.angles_rate_hz,
-                    first_t_s: a.t_s.first().copied(),
-                    last_t_s: a.t_s.last().copied(),
-                }),
-                Some(c),
-                None,
-            )
-        }
-        Err(e) => (None, None, Some(e)),
-    };
+    let (angles, calibration, angles_error) = joint_angles(run_dir, &refs, options, true)?;
     let summary = ImuSummary {
         schema: IMU_SCHEMA.into(),
         schema_version: IMU_VERSION,
@@ -622,6 +606,39 @@ fn finish_run(
     };
     write_json_atomic(&run_dir.join(IMU_SUMMARY_FILE), &summary)?;
     Ok(summary)
+}
+
+/// What imu.json says of the joint angles.
+type AnglesOutcome = (
+    Option<ImuAnglesInfo>,
+    Option<PostureCalibration>,
+    Option<String>,
+);
+
+/// The joint angles from the sensors' series, written to `imu_angles.csv`
+/// (when `write`) and described for imu.json; or why there are none.
+fn joint_angles(
+    run_dir: &Path,
+    refs: &[(ImuSegment, &SensorSeries)],
+    options: &ImuOptions,
+    write: bool,
+) -> Result<AnglesOutcome, StoreError> {
+    match angles_from_sensors(refs, options.angles_rate_hz, options.filter, &options.still) {
+        Ok((a, c)) => {
+            if write {
+                write_atomic(&run_dir.join(IMU_ANGLES_FILE), a.to_csv().as_bytes())?;
+            }
+            let info = ImuAnglesInfo {
+                file: IMU_ANGLES_FILE.into(),
+                samples: a.len(),
+                rate_hz: options.angles_rate_hz,
+                first_t_s: a.t_s.first().copied(),
+                last_t_s: a.t_s.last().copied(),
+            };
+            Ok((Some(info), Some(c), None))
+        }
+        Err(e) => Ok((None, None, Some(e))),
+    }
 }
 
 /// The IMU section of `poolside inspect` (nothing if the run has no IMUs).
@@ -1018,12 +1035,7 @@ fn parse_imu_row(line: &str) -> Option<(f64, f64, Vec3, Vec3, Option<Vec3>)> {
     let (device_s, arrival_s) = (num(1)?, num(2)?);
     num(0)?;
     let (ln, wr, gyro, mag) = (tri(4)?, tri(7)?, tri(10)?, tri(13)?);
-    let accel = match (ln, wr) {
-        (Some(l), _) if l.iter().all(|v| v.abs() < 20.0) => l,
-        (_, Some(w)) => w,
-        (Some(l), None) => l,
-        (None, None) => return None,
-    };
+    let accel = choose_accel(ln, wr)?;
     Some((device_s, arrival_s, accel, gyro?, mag))
 }
 
@@ -1057,30 +1069,7 @@ pub fn recover(run_dir: &Path, write: bool) -> Result<Option<ImuSummary>, StoreE
         .filter(|s| !s.series.is_empty())
         .map(|s| (s.segment, &s.series))
         .collect();
-    let (angles, calibration, angles_error) = match angles_from_sensors(
-        &refs,
-        options.angles_rate_hz,
-        options.filter,
-        &options.still,
-    ) {
-        Ok((a, c)) => {
-            if write {
-                write_atomic(&run_dir.join(IMU_ANGLES_FILE), a.to_csv().as_bytes())?;
-            }
-            (
-                Some(ImuAnglesInfo {
-                    file: IMU_ANGLES_FILE.into(),
-                    samples: a.len(),
-                    rate_hz: options.angles_rate_hz,
-                    first_t_s: a.t_s.first().copied(),
-                    last_t_s: a.t_s.last().copied(),
-                }),
-                Some(c),
-                None,
-            )
-        }
-        Err(e) => (None, None, Some(e)),
-    };
+    let (angles, calibration, angles_error) = joint_angles(run_dir, &refs, &options, write)?;
     let mut events = Vec::new();
     let summaries = sensors
         .iter()

@@ -167,6 +167,26 @@ pub struct FrameList {
     pub dropped_partial_line: bool,
 }
 
+impl FrameList {
+    /// The rows up to the first whose frame number is not its position:
+    /// where row i is frame i (after a skipped damaged row the positions
+    /// shift; a reader by position stops there, one by frame number need
+    /// not).
+    pub fn in_order(&self) -> &[(usize, u64, f64)] {
+        in_order(&self.rows)
+    }
+}
+
+/// [`FrameList::in_order`] on rows already read.
+pub fn in_order(rows: &[(usize, u64, f64)]) -> &[(usize, u64, f64)] {
+    let n = rows
+        .iter()
+        .enumerate()
+        .take_while(|(i, r)| r.0 == *i)
+        .count();
+    &rows[..n]
+}
+
 /// Reads `video_frames.csv` keeping every good row (a recovery must not
 /// discard frames for one bad line).
 pub fn read_frame_list(path: &Path) -> Result<FrameList, StoreError> {
@@ -205,7 +225,7 @@ pub fn read_frame_list(path: &Path) -> Result<FrameList, StoreError> {
             None => out.damaged.add(
                 i,
                 line.len(),
-                &format!("bad row '{}'", safe_excerpt(line, 40)),
+                &format!("bad row '{}'", crate::text::excerpt(line, 40)),
             ),
         }
     }
@@ -436,7 +456,7 @@ pub fn validate_session_name(name: &str) -> Result<(), StoreError> {
     match why {
         Some(why) => Err(StoreError::Invalid(format!(
             "session name '{}' {why}: a session is one folder name, e.g. 2026-12-14_pool",
-            name.escape_debug()
+            crate::text::terminal_safe(name)
         ))),
         None => Ok(()),
     }
@@ -451,7 +471,7 @@ pub fn session_name_of(path: &Path) -> Result<String, StoreError> {
             let name = n.to_str().ok_or_else(|| {
                 StoreError::Invalid(format!(
                     "session folder '{}': the name is not valid Unicode",
-                    shown.escape_debug()
+                    crate::text::terminal_safe(&shown)
                 ))
             })?;
             validate_session_name(name)?;
@@ -459,7 +479,7 @@ pub fn session_name_of(path: &Path) -> Result<String, StoreError> {
         }
         _ => Err(StoreError::Invalid(format!(
             "session folder '{}' does not end in a session name (e.g. 2026-12-14_pool)",
-            shown.escape_debug()
+            crate::text::terminal_safe(&shown)
         ))),
     }
 }
@@ -743,31 +763,13 @@ impl DamagedLines {
         self.first_line.get_or_insert(line);
         if self.first.len() < Self::KEPT {
             self.first
-                .push(format!("line {line}: {}", safe_excerpt(reason, 80)));
+                .push(format!("line {line}: {}", crate::text::excerpt(reason, 80)));
         }
     }
 
     pub fn is_empty(&self) -> bool {
         self.count == 0
     }
-}
-
-/// At most `max` characters of `text`, control characters (a NUL block,
-/// an ESC sequence) escaped so that a message can be printed safely.
-pub fn safe_excerpt(text: &str, max: usize) -> String {
-    let mut out = String::new();
-    for (n, c) in text.chars().enumerate() {
-        if n >= max {
-            out.push('…');
-            break;
-        }
-        if c.is_control() {
-            out.extend(c.escape_default());
-        } else {
-            out.push(c);
-        }
-    }
-    out
 }
 
 impl DaqTable {
@@ -819,7 +821,7 @@ impl DaqTable {
                 Ok(row) => t.push(row),
                 Err(_) if is_last && recovering => t.dropped_partial_line = true,
                 Err(msg) if recovering => t.damaged.add(i + 1, line.len(), &msg),
-                Err(msg) => return Err(bad(i + 1, safe_excerpt(&msg, 80))),
+                Err(msg) => return Err(bad(i + 1, crate::text::excerpt(&msg, 80))),
             }
         }
         Ok(t)
@@ -860,12 +862,12 @@ fn parse_daq_line(line: &[u8]) -> Result<DaqRow, String> {
     }
     fn p<T: std::str::FromStr>(f: &[&str], i: usize, name: &str) -> Result<T, String> {
         f[i].parse::<T>()
-            .map_err(|_| format!("bad {name} '{}'", safe_excerpt(f[i], 24)))
+            .map_err(|_| format!("bad {name} '{}'", crate::text::excerpt(f[i], 24)))
     }
     let led = match f[8] {
         "0" => false,
         "1" => true,
-        other => return Err(format!("bad led '{}'", safe_excerpt(other, 24))),
+        other => return Err(format!("bad led '{}'", crate::text::excerpt(other, 24))),
     };
     Ok(DaqRow {
         seq: p(&f, 0, "seq")?,

@@ -9,21 +9,25 @@ use crate::recorder::{VIDEO_FILE, VIDEO_FRAMES_FILE};
 use crate::video::avi::AviReader;
 use std::path::Path;
 
+/// Whether `name` holds bytes; else says in `out` that it is missing or
+/// empty, against what run.json (or imu.json) says it `holds`.
+fn present(dir: &Path, name: &str, says: &str, out: &mut Vec<String>) -> bool {
+    let why = match std::fs::metadata(dir.join(name)) {
+        Err(_) => "missing",
+        Ok(m) if m.len() == 0 => "empty",
+        Ok(_) => return true,
+    };
+    out.push(format!("{name} is {why} ({says})"));
+    false
+}
+
 /// Everything found wrong, in words (empty: the folder matches run.json).
 pub fn check_run_files(dir: &Path, meta: &RunMeta) -> Vec<String> {
     let mut out = Vec::new();
-    let size = |name: &str| std::fs::metadata(dir.join(name)).map(|m| m.len());
     if let Some(d) = &meta.daq {
-        match size(DAQ_FILE) {
-            Err(_) => out.push(format!(
-                "{DAQ_FILE} is missing (run.json says {} samples)",
-                d.samples
-            )),
-            Ok(0) => out.push(format!(
-                "{DAQ_FILE} is empty (run.json says {} samples)",
-                d.samples
-            )),
-            Ok(_) => match DaqTable::read(&dir.join(DAQ_FILE), true) {
+        let says = format!("run.json says {} samples", d.samples);
+        if present(dir, DAQ_FILE, &says, &mut out) {
+            match DaqTable::read(&dir.join(DAQ_FILE), true) {
                 Err(e) => out.push(format!("{DAQ_FILE} cannot be read: {e}")),
                 Ok(t) => {
                     let recorded = meta.recovery.as_ref().map_or(0, |r| r.damaged_lines.count);
@@ -42,9 +46,9 @@ pub fn check_run_files(dir: &Path, meta: &RunMeta) -> Vec<String> {
                         ));
                     }
                 }
-            },
+            }
         }
-        if size(SIGNALS_FILE).is_err() {
+        if !dir.join(SIGNALS_FILE).exists() {
             out.push(format!(
                 "{SIGNALS_FILE} (velocity and force, derived from {DAQ_FILE}) is missing"
             ));
@@ -52,16 +56,9 @@ pub fn check_run_files(dir: &Path, meta: &RunMeta) -> Vec<String> {
     }
     if let Some(v) = meta.video.as_ref().filter(|v| v.failed.is_none()) {
         let expected_frames = v.frames_in_file.max(v.frames);
-        match size(VIDEO_FILE) {
-            Err(_) => out.push(format!(
-                "{VIDEO_FILE} is missing (run.json says {} frames)",
-                v.frames
-            )),
-            Ok(0) => out.push(format!(
-                "{VIDEO_FILE} is empty (run.json says {} frames)",
-                v.frames
-            )),
-            Ok(_) => match AviReader::open(&dir.join(VIDEO_FILE)) {
+        let says = format!("run.json says {} frames", v.frames);
+        if present(dir, VIDEO_FILE, &says, &mut out) {
+            match AviReader::open(&dir.join(VIDEO_FILE)) {
                 Err(e) => out.push(format!("{VIDEO_FILE} cannot be read: {e}")),
                 Ok(r) => {
                     if r.frame_count() as u64 != expected_frames {
@@ -76,7 +73,7 @@ pub fn check_run_files(dir: &Path, meta: &RunMeta) -> Vec<String> {
                         ));
                     }
                 }
-            },
+            }
         }
         match read_frame_list(&dir.join(VIDEO_FRAMES_FILE)) {
             Err(e) => out.push(format!("{VIDEO_FRAMES_FILE}: {e}")),
@@ -107,11 +104,12 @@ pub fn check_run_files(dir: &Path, meta: &RunMeta) -> Vec<String> {
             Err(e) => out.push(format!("{IMU_SUMMARY_FILE}: {e}")),
             Ok(s) => {
                 for x in &s.sensors {
+                    let says = format!("imu.json says {} samples", x.samples);
+                    if !present(dir, &x.file, &says, &mut out) {
+                        continue;
+                    }
                     match std::fs::read(dir.join(&x.file)) {
-                        Err(_) => out.push(format!(
-                            "{} is missing (imu.json says {} samples)",
-                            x.file, x.samples
-                        )),
+                        Err(e) => out.push(format!("{} cannot be read: {e}", x.file)),
                         Ok(b) => {
                             // Rows less the header; a cut last row counts.
                             let rows = b.split(|&c| c == b'\n').filter(|l| !l.is_empty()).count();

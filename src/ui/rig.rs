@@ -188,31 +188,6 @@ impl Notify {
     }
 }
 
-/// The simulated rig's defaults, as `poolside record --simulate` uses them.
-pub fn demo_camera_args() -> CameraArgs {
-    CameraArgs {
-        fps: 50.0,
-        width: 640,
-        height: 480,
-        noise: 2.0,
-        ..Default::default()
-    }
-}
-
-fn no_faults() -> SimFaults {
-    SimFaults {
-        corrupt_rate: 0.0,
-        drop_rate: 0.0,
-        disconnect_after: None,
-        reconnect_after: None,
-        clock_offset: 3.7,
-        drift_ppm: 40.0,
-        tow_force: 0.0,
-        dynamics: "forward".into(),
-        content_faults: Vec::new(),
-    }
-}
-
 type Built = (RunController, Option<DaqSimulator>, CalibrationRef);
 
 /// Builds the station the way `poolside record` does (the same helpers).
@@ -221,7 +196,7 @@ fn build(cfg: &RigConfig) -> Result<Built, String> {
     let (units, cal_ref) = crate::cli::choose_calibration(&session, None)?;
     let mut sim = None;
     let port = if cfg.simulate {
-        let c = crate::cli::sim_config(Technique::T1, cfg.seed, &no_faults())?;
+        let c = crate::cli::sim_config(Technique::T1, cfg.seed, &SimFaults::default())?;
         let s = DaqSimulator::spawn(c)
             .map_err(|e| format!("could not start the DAQ simulator: {e}"))?;
         let p = s.path().to_path_buf();
@@ -240,8 +215,11 @@ fn build(cfg: &RigConfig) -> Result<Built, String> {
     };
     let mut station =
         Station::start(SessionClock::start(), reader, units).map_err(|e| format!("DAQ: {e}"))?;
-    let mut cam = demo_camera_args();
-    cam.camera = cfg.camera_index;
+    // The camera as `poolside record --simulate` has it by default.
+    let cam = CameraArgs {
+        camera: cfg.camera_index,
+        ..Default::default()
+    };
     crate::cli::start_camera(&cam, cfg.simulate, cfg.seed, sim.as_ref(), &mut station)?;
     Ok((
         RunController::new(station, session, cal_ref.clone()),

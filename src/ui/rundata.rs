@@ -291,12 +291,7 @@ pub fn load_run(dir: &Path) -> Result<RunData, String> {
     let (video, frame_t) = match read_frame_list(&dir.join(VIDEO_FRAMES_FILE)) {
         Ok(l) if dir.join(VIDEO_FILE).exists() => (
             Some(dir.join(VIDEO_FILE)),
-            l.rows
-                .iter()
-                .enumerate()
-                .take_while(|(i, r)| r.0 == *i)
-                .map(|(_, r)| r.2 - sync_offset_s)
-                .collect(),
+            l.in_order().iter().map(|r| r.2 - sync_offset_s).collect(),
         ),
         _ => (None, Vec::new()),
     };

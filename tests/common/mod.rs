@@ -36,6 +36,11 @@ pub fn ok(args: &[&str]) -> (String, String) {
 
 /// The run folder is the last line of `record`'s stdout.
 pub fn record(session: &Path, extra: &[&str]) -> PathBuf {
+    record_with_stderr(session, extra).0
+}
+
+/// [`record`], with what it said on stderr (progress, warnings).
+pub fn record_with_stderr(session: &Path, extra: &[&str]) -> (PathBuf, String) {
     let mut args = vec![
         "record",
         "--simulate",
@@ -45,8 +50,9 @@ pub fn record(session: &Path, extra: &[&str]) -> PathBuf {
         "A1",
     ];
     args.extend_from_slice(extra);
-    let (stdout, _) = ok(&args);
-    PathBuf::from(stdout.lines().last().expect("a run folder").trim())
+    let (stdout, stderr) = ok(&args);
+    let run = PathBuf::from(stdout.lines().last().expect("a run folder").trim());
+    (run, stderr)
 }
 
 /// A `poolside record --simulate` running as a child process (for real
