@@ -15,6 +15,7 @@ pub mod analysis;
 pub mod bench;
 pub mod bench_soak;
 pub mod bench_validity;
+pub mod body;
 pub mod cli;
 pub mod cli_solve;
 pub mod cli_values;

@@ -81,6 +81,20 @@ pub fn peaks_and_troughs(v: &[f64], prominence: f64) -> Vec<(usize, bool)> {
     out
 }
 
+/// The median, `None` for an empty slice; sorts `v` (NaNs last, by `total_cmp`).
+pub fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

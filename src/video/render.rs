@@ -64,18 +64,8 @@ const LED_ON: [f32; 3] = [255.0, 250.0, 230.0];
 /// Marker radius on the suit, metres.
 pub const MARKER_RADIUS_M: f64 = 0.022;
 
-/// The landmarks that carry a marker (not the elbow).
-pub const MARKED: [Landmark; 9] = [
-    Landmark::ToeTip,
-    Landmark::Ankle,
-    Landmark::Knee,
-    Landmark::Hip,
-    Landmark::PelvisLower,
-    Landmark::PelvisUpper,
-    Landmark::Shoulder,
-    Landmark::Wrist,
-    Landmark::Fingertip,
-];
+// moved: issue 14 re-export
+pub use crate::body::MARKED;
 
 /// Where the camera looks: pool coordinates of the frame centre.
 #[derive(Debug, Clone, Copy, PartialEq)]

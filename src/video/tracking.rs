@@ -24,18 +24,8 @@ use crate::model::kinematics::{N_POINTS, PointSeries, Units};
 use crate::sim::swimmer::Landmark;
 use serde::{Deserialize, Serialize};
 
-/// The landmarks that carry a marker, in body order from the toes.
-pub const MARKED: [Landmark; 9] = [
-    Landmark::ToeTip,
-    Landmark::Ankle,
-    Landmark::Knee,
-    Landmark::Hip,
-    Landmark::PelvisLower,
-    Landmark::PelvisUpper,
-    Landmark::Shoulder,
-    Landmark::Wrist,
-    Landmark::Fingertip,
-];
+// moved: issue 14 re-export
+pub use crate::body::MARKED;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
