@@ -284,4 +284,3 @@ pub fn calibrate_drag(
         Err(ForwardError::Calibration { cd, speed_m_s: v })
     }
 }
-

@@ -578,4 +578,3 @@ fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
         .solve(&nalgebra::Vector3::from(b))
         .map_or([f64::NAN; 3], |x| [x[0], x[1], x[2]])
 }
-
