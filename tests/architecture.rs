@@ -175,6 +175,33 @@ fn without_test_items(src: &str) -> String {
     out
 }
 
+/// Files that are test modules of `file` (`#[cfg(test)] mod NAME;`).
+fn test_module_files(file: &Path, code: &str) -> Vec<PathBuf> {
+    let dir = if file
+        .file_name()
+        .is_some_and(|n| n == "mod.rs" || n == "lib.rs")
+    {
+        file.parent().unwrap().to_path_buf()
+    } else {
+        file.with_extension("")
+    };
+    let mut out = Vec::new();
+    for (k, _) in code.match_indices("#[cfg(test)]") {
+        let rest = code[k + "#[cfg(test)]".len()..].trim_start();
+        if let Some(decl) = rest.strip_prefix("mod ") {
+            let name: String = decl
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
+            if decl[name.len()..].trim_start().starts_with(';') {
+                out.push(dir.join(format!("{name}.rs")));
+                out.push(dir.join(&name).join("mod.rs"));
+            }
+        }
+    }
+    out
+}
+
 /// The top-level module a file belongs to (`src/run/db.rs` → `run`).
 fn top_module(src_dir: &Path, file: &Path) -> String {
     let rel = file.strip_prefix(src_dir).unwrap();
@@ -250,11 +277,23 @@ fn read_tree() -> Tree {
         .map(|f| top_module(&src_dir, f))
         .filter(|m| m != "lib" && m != "main")
         .collect();
+    let blanked: Vec<String> = files
+        .iter()
+        .map(|f| blank_comments_and_strings(&std::fs::read_to_string(f).unwrap()))
+        .collect();
+    let test_files: BTreeSet<PathBuf> = files
+        .iter()
+        .zip(&blanked)
+        .flat_map(|(f, code)| test_module_files(f, code))
+        .collect();
     let mut edges: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     let mut sizes = Vec::new();
-    for f in &files {
+    for (f, blank) in files.iter().zip(&blanked) {
+        if test_files.contains(f) {
+            continue;
+        }
         let text = std::fs::read_to_string(f).unwrap();
-        let code = without_test_items(&blank_comments_and_strings(&text));
+        let code = without_test_items(blank);
         let top = top_module(&src_dir, f);
         for r in crate_refs(&code) {
             if r != top && tops.contains(&r) {
