@@ -8,13 +8,13 @@
 //! the device sends: the codec counts and skips what it cannot place.
 
 use super::AcqError;
+use crate::body::ImuSegment;
 use crate::clock::{ClockFit, ClockFitReport, SessionClock};
 use crate::protocol::shimmer::{
     ActiveCalibration, ChannelId, DataPacket, DecoderStats, DeviceCalibration, FirmwareVersion,
-    HostCommand, HostDecoder, HostEvent, InquiryInfo, KinematicSample, TIMESTAMP_MODULUS,
-    WireFormat, fw_type, sampling_rate_hz, sampling_ticks, sensor_bits, ticks_to_seconds,
+    HostCommand, HostDecoder, HostEvent, InquiryInfo, KinematicSample, WireFormat, fw_type,
+    place_timestamp, sampling_rate_hz, sampling_ticks, sensor_bits, ticks_to_seconds,
 };
-use crate::sim::shimmer::ImuSegment;
 use crossbeam_channel::{Receiver, Sender, TryRecvError};
 use serde::{Deserialize, Serialize};
 use std::io::{ErrorKind, Read, Write};
@@ -532,26 +532,6 @@ impl ImuLimits {
     }
 }
 
-/// Places a 24-bit timestamp on the unwrapped tick line: the value with
-/// those low bits nearest to `reference` (the last packet kept, or after an
-/// outage the host's estimate: the RTC kept running, so an outage longer
-/// than the 512 s wrap still counts right). Unlike a monotonic unwrapper it
-/// does not follow a garbled timestamp forward: the next good packet lands
-/// where it belongs and the garbled one is found out (see `on_packet`).
-pub fn place_timestamp(raw: u32, reference: Option<u64>) -> u64 {
-    let m = u64::from(TIMESTAMP_MODULUS);
-    let raw = u64::from(raw) % m;
-    let Some(r) = reference else {
-        return raw;
-    };
-    let delta = (raw + m - r % m) % m;
-    if delta < m / 2 {
-        r + delta
-    } else {
-        r.saturating_sub(m - delta)
-    }
-}
-
 /// A packet held until the next one confirms its timestamp.
 struct Held {
     ticks: u64,
@@ -1011,20 +991,5 @@ mod tests {
                 .contains("magnetometer")
         );
         assert!(bad(&|k| k.accel_wr_m_s2 = Some([f64::NAN, 0.0, 0.0])).is_some());
-    }
-
-    #[test]
-    fn timestamps_are_placed_near_the_reference() {
-        let m = u64::from(TIMESTAMP_MODULUS);
-        assert_eq!(place_timestamp(5, None), 5);
-        // Across the rollover, forward and back.
-        assert_eq!(place_timestamp(36, Some(m - 28)), m + 36);
-        assert_eq!(place_timestamp((m - 28) as u32, Some(m + 36)), m - 28);
-        // 700 s after a reference (more than one wrap), estimated 5 ms early.
-        let truth = m - 100 + 700 * 32_768;
-        assert_eq!(
-            place_timestamp((truth % m) as u32, Some(truth - 160)),
-            truth
-        );
     }
 }
