@@ -6,13 +6,15 @@
 
 use super::AcqError;
 use super::daq_checks::{DaqChecker, DaqLimits, Observation, StepEvent, reason};
+pub use super::serial_reader::Outage;
+use super::serial_reader::{self, LinkTiming, SerialDevice};
 use crate::clock::{ClockFit, ClockFitReport, SessionClock, Unwrapper};
 use crate::protocol::daq::{
     Command, DecoderStats, DeviceMessage, FrameDecoder, Ident, MAX_ANALOG, MAX_FRAME, RawFrame,
     status,
 };
 use crate::run::calibration::DaqUnits;
-use crossbeam_channel::{Receiver, Sender, TryRecvError};
+use crossbeam_channel::{Receiver, Sender};
 use serde::{Deserialize, Serialize};
 use std::io::{ErrorKind, Read, Write};
 use std::path::PathBuf;
@@ -130,13 +132,6 @@ impl DaqReaderStats {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Outage {
-    pub at_s: f64,
-    pub reason: String,
-    pub reconnected_at_s: Option<f64>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DeviceInfo {
     pub board: String,
     pub serial: u32,
@@ -216,7 +211,7 @@ impl DaqReader {
             .spawn(move || {
                 let mut r = ReaderLoop::new(cfg, units, clock, events, ctl_rx);
                 r.connected(&ident);
-                r.run(link)
+                serial_reader::run(&mut r, link)
             })
             .map_err(|e| AcqError::Thread(e.to_string()))?;
         Ok(Self {
@@ -267,15 +262,8 @@ struct Link {
 
 impl Link {
     fn open(cfg: &DaqReaderConfig) -> Result<Self, AcqError> {
-        let port = serialport::new(cfg.port.to_string_lossy(), 921_600)
-            .timeout(Duration::from_millis(20))
-            .open()
-            .map_err(|e| AcqError::Open {
-                port: cfg.port.display().to_string(),
-                reason: e.to_string(),
-            })?;
         Ok(Self {
-            port,
+            port: serial_reader::open_port(&cfg.port, 921_600)?,
             decoder: FrameDecoder::new(),
         })
     }
@@ -393,6 +381,8 @@ struct ReaderLoop {
     after_outage: bool,
     base_decoder: DecoderStats,
     led: bool,
+    /// Scratch for the frames of one read.
+    frames: Vec<RawFrame>,
 }
 
 impl ReaderLoop {
@@ -426,6 +416,7 @@ impl ReaderLoop {
             after_outage: false,
             base_decoder: DecoderStats::default(),
             led: false,
+            frames: Vec::with_capacity(128),
         }
     }
 
@@ -458,134 +449,17 @@ impl ReaderLoop {
         self.stats.bytes_discarded = self.base_decoder.bytes_discarded + d.bytes_discarded;
     }
 
-    fn run(&mut self, first: Link) -> DaqReaderStats {
-        let mut link = Some(first);
-        let mut buf = [0u8; 4096];
-        let mut frames: Vec<RawFrame> = Vec::with_capacity(128);
-        let mut last_bytes = Instant::now();
-        let mut stalled = false;
-        loop {
-            // Controls first, so Stop is never starved by data.
-            loop {
-                match self.control.try_recv() {
-                    Ok(DaqControl::Stop) | Err(TryRecvError::Disconnected) => {
-                        if let Some(l) = link.as_mut() {
-                            let _ = l.send(Command::Stop);
-                            if l.send(Command::SetLed { on: false }).is_ok() {
-                                // Drain what was in flight so it is recorded too.
-                                let end = Instant::now() + Duration::from_millis(60);
-                                while Instant::now() < end {
-                                    if let Ok(n) = l.port.read(&mut buf) {
-                                        let arrival = self.clock.now_s();
-                                        frames.clear();
-                                        l.decoder.push(&buf[..n], |f| frames.push(f));
-                                        let fr = std::mem::take(&mut frames);
-                                        for f in &fr {
-                                            self.on_frame(f, arrival);
-                                        }
-                                        frames = fr;
-                                    }
-                                }
-                                let d = l.decoder.stats;
-                                self.add_decoder_stats(&d);
-                            }
-                        }
-                        return self.finish();
-                    }
-                    Ok(DaqControl::Led(on)) => {
-                        self.led = on;
-                        if let Some(l) = link.as_mut() {
-                            let _ = l.send(Command::SetLed { on });
-                        }
-                    }
-                    Ok(DaqControl::Units(u)) => self.units = *u,
-                    Ok(DaqControl::Snapshot(reply)) => {
-                        let mut snap = self.stats.clone();
-                        if let Some(r) = self.fit.report() {
-                            snap.clock_fits.push(r);
-                        }
-                        let _ = reply.send(snap);
-                    }
-                    Err(TryRecvError::Empty) => break,
-                }
-            }
-
-            let Some(l) = link.as_mut() else {
-                std::thread::sleep(Duration::from_secs_f64(self.cfg.reconnect_interval_s));
-                if self.cfg.reconnect
-                    && let Some(new) = self.try_reconnect()
-                {
-                    link = Some(new);
-                    last_bytes = Instant::now();
-                }
-                continue;
-            };
-            match l.port.read(&mut buf) {
-                Ok(0) => {}
-                Ok(n) => {
-                    let arrival = self.clock.now_s();
-                    last_bytes = Instant::now();
-                    stalled = false;
-                    frames.clear();
-                    l.decoder.push(&buf[..n], |f| frames.push(f));
-                    let d = l.decoder.stats;
-                    self.add_decoder_stats(&d);
-                    let fr = std::mem::take(&mut frames);
-                    for f in &fr {
-                        self.on_frame(f, arrival);
-                    }
-                    frames = fr;
-                }
-                Err(e) if e.kind() == ErrorKind::TimedOut => {
-                    if !stalled && last_bytes.elapsed().as_secs_f64() > self.cfg.stall_timeout_s {
-                        stalled = true;
-                        self.stats.stalls += 1;
-                        self.emit(DaqEvent::Warning {
-                            at_s: self.clock.now_s(),
-                            message: format!(
-                                "no data from the DAQ box for {:.1} s",
-                                self.cfg.stall_timeout_s
-                            ),
-                        });
-                    }
-                }
-                Err(e) => {
-                    let at_s = self.clock.now_s();
-                    let reason = match e.kind() {
-                        ErrorKind::BrokenPipe => {
-                            "the port hung up (cable pulled or device gone)".to_string()
-                        }
-                        _ => format!("read failed: {e}"),
-                    };
-                    let d = l.decoder.stats;
-                    self.base_decoder.crc_errors += d.crc_errors;
-                    self.base_decoder.bad_headers += d.bad_headers;
-                    self.base_decoder.bytes_discarded += d.bytes_discarded;
-                    link = None;
-                    self.after_outage = true;
-                    self.stats.disconnects.push(Outage {
-                        at_s,
-                        reason: reason.clone(),
-                        reconnected_at_s: None,
-                    });
-                    self.emit(DaqEvent::Disconnected { at_s, reason });
-                }
-            }
+    /// Decodes one read's bytes and handles its frames.
+    fn decode(&mut self, link: &mut Link, bytes: &[u8], arrival_s: f64) {
+        let mut frames = std::mem::take(&mut self.frames);
+        frames.clear();
+        link.decoder.push(bytes, |f| frames.push(f));
+        let d = link.decoder.stats;
+        self.add_decoder_stats(&d);
+        for f in &frames {
+            self.on_frame(f, arrival_s);
         }
-    }
-
-    fn try_reconnect(&mut self) -> Option<Link> {
-        let mut l = Link::open(&self.cfg).ok()?;
-        l.handshake(&self.cfg).ok()?;
-        if self.led {
-            let _ = l.send(Command::SetLed { on: true });
-        }
-        let at_s = self.clock.now_s();
-        if let Some(o) = self.stats.disconnects.last_mut() {
-            o.reconnected_at_s = Some(at_s);
-        }
-        self.emit(DaqEvent::Reconnected { at_s });
-        Some(l)
+        self.frames = frames;
     }
 
     fn on_frame(&mut self, f: &RawFrame, arrival_s: f64) {
@@ -815,6 +689,124 @@ impl ReaderLoop {
             self.stats.clock_fits.push(r);
         }
         std::mem::take(&mut self.stats)
+    }
+}
+
+/// The DAQ box on the shared serial-reader skeleton.
+impl SerialDevice for ReaderLoop {
+    type Link = Link;
+    type Control = DaqControl;
+    type Stats = DaqReaderStats;
+
+    fn port(link: &mut Link) -> &mut dyn serialport::SerialPort {
+        link.port.as_mut()
+    }
+
+    fn timing(&self) -> LinkTiming {
+        LinkTiming {
+            reconnect: self.cfg.reconnect,
+            reconnect_interval_s: self.cfg.reconnect_interval_s,
+            stall_timeout_s: self.cfg.stall_timeout_s,
+            dropout_timeout_s: None,
+        }
+    }
+
+    fn now_s(&self) -> f64 {
+        self.clock.now_s()
+    }
+
+    fn controls(&self) -> &Receiver<DaqControl> {
+        &self.control
+    }
+
+    fn on_control(&mut self, c: DaqControl, link: &mut Option<Link>) -> Option<DaqReaderStats> {
+        match c {
+            DaqControl::Stop => return Some(self.stop(link.take())),
+            DaqControl::Led(on) => {
+                self.led = on;
+                if let Some(l) = link.as_mut() {
+                    let _ = l.send(Command::SetLed { on });
+                }
+            }
+            DaqControl::Units(u) => self.units = *u,
+            DaqControl::Snapshot(reply) => {
+                let mut snap = self.stats.clone();
+                if let Some(r) = self.fit.report() {
+                    snap.clock_fits.push(r);
+                }
+                let _ = reply.send(snap);
+            }
+        }
+        None
+    }
+
+    fn stop(&mut self, link: Option<Link>) -> DaqReaderStats {
+        if let Some(mut l) = link {
+            let _ = l.send(Command::Stop);
+            if l.send(Command::SetLed { on: false }).is_ok() {
+                // Drain what was in flight so it is recorded too.
+                let end = Instant::now() + Duration::from_millis(60);
+                let mut buf = [0u8; 4096];
+                while Instant::now() < end {
+                    if let Ok(n) = l.port.read(&mut buf) {
+                        let arrival = self.clock.now_s();
+                        self.decode(&mut l, &buf[..n], arrival);
+                    }
+                }
+            }
+        }
+        self.finish()
+    }
+
+    fn on_bytes(&mut self, link: &mut Link, bytes: &[u8], arrival_s: f64) {
+        self.decode(link, bytes, arrival_s);
+    }
+
+    fn on_stall(&mut self, _link: &mut Link) {
+        self.emit(DaqEvent::Warning {
+            at_s: self.clock.now_s(),
+            message: format!(
+                "no data from the DAQ box for {:.1} s",
+                self.cfg.stall_timeout_s
+            ),
+        });
+    }
+
+    fn hung_up_reason(&self) -> &'static str {
+        "the port hung up (cable pulled or device gone)"
+    }
+
+    fn on_link_lost(&mut self, link: Link) {
+        let d = link.decoder.stats;
+        self.base_decoder.crc_errors += d.crc_errors;
+        self.base_decoder.bad_headers += d.bad_headers;
+        self.base_decoder.bytes_discarded += d.bytes_discarded;
+        self.after_outage = true;
+    }
+
+    fn on_disconnected(&mut self, at_s: f64, reason: String) {
+        self.emit(DaqEvent::Disconnected { at_s, reason });
+    }
+
+    fn reopen(&mut self) -> Option<Link> {
+        let mut l = Link::open(&self.cfg).ok()?;
+        l.handshake(&self.cfg).ok()?;
+        if self.led {
+            let _ = l.send(Command::SetLed { on: true });
+        }
+        Some(l)
+    }
+
+    fn on_reconnected(&mut self, at_s: f64) {
+        self.emit(DaqEvent::Reconnected { at_s });
+    }
+
+    fn stalls(&mut self) -> &mut u64 {
+        &mut self.stats.stalls
+    }
+
+    fn outages(&mut self) -> &mut Vec<Outage> {
+        &mut self.stats.disconnects
     }
 }
 

@@ -4,6 +4,7 @@
 pub mod camera;
 pub mod daq;
 pub mod daq_checks;
+mod serial_reader;
 pub mod shimmer;
 
 use thiserror::Error;

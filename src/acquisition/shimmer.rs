@@ -8,6 +8,7 @@
 //! the device sends: the codec counts and skips what it cannot place.
 
 use super::AcqError;
+use super::serial_reader::{self, LinkTiming, Outage, SerialDevice};
 use crate::body::ImuSegment;
 use crate::clock::{ClockFit, ClockFitReport, SessionClock};
 use crate::protocol::shimmer::{
@@ -15,7 +16,7 @@ use crate::protocol::shimmer::{
     HostCommand, HostDecoder, HostEvent, InquiryInfo, KinematicSample, WireFormat, fw_type,
     place_timestamp, sampling_rate_hz, sampling_ticks, sensor_bits, ticks_to_seconds,
 };
-use crossbeam_channel::{Receiver, Sender, TryRecvError};
+use crossbeam_channel::{Receiver, Sender};
 use serde::{Deserialize, Serialize};
 use std::io::{ErrorKind, Read, Write};
 use std::path::PathBuf;
@@ -118,12 +119,8 @@ impl ImuDeviceInfo {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ImuOutage {
-    pub at_s: f64,
-    pub reason: String,
-    pub reconnected_at_s: Option<f64>,
-}
+/// The IMU's outages are the DAQ's: one type, the same serialised fields.
+pub use super::serial_reader::Outage as ImuOutage; // moved: issue 14 re-export
 
 /// Counts kept by one reader; saved with the run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -148,7 +145,7 @@ pub struct ImuReaderStats {
     pub protocol_errors: u64,
     pub stalls: u64,
     pub device_resets: u64,
-    pub disconnects: Vec<ImuOutage>,
+    pub disconnects: Vec<Outage>,
     /// One per continuous device clock.
     pub clock_fits: Vec<ClockFitReport>,
     pub first_t_s: Option<f64>,
@@ -237,7 +234,7 @@ impl ShimmerReader {
             .spawn(move || {
                 let mut r = ReaderLoop::new(cfg, clock, events, ctl_rx);
                 r.connected(&setup);
-                r.run(link)
+                serial_reader::run(&mut r, link)
             })
             .map_err(|e| AcqError::Thread(e.to_string()))?;
         Ok(Self {
@@ -291,16 +288,9 @@ struct Link {
 
 impl Link {
     fn open(cfg: &ShimmerReaderConfig) -> Result<Self, AcqError> {
-        // The baud rate is ignored on RFCOMM and on a pty.
-        let port = serialport::new(cfg.port.to_string_lossy(), 115_200)
-            .timeout(Duration::from_millis(20))
-            .open()
-            .map_err(|e| AcqError::Open {
-                port: cfg.port.display().to_string(),
-                reason: e.to_string(),
-            })?;
         Ok(Self {
-            port,
+            // The baud rate is ignored on RFCOMM and on a pty.
+            port: serial_reader::open_port(&cfg.port, 115_200)?,
             decoder: HostDecoder::with_wire_format(cfg.wire),
             wire: cfg.wire,
         })
@@ -627,100 +617,6 @@ impl ReaderLoop {
         });
     }
 
-    fn run(&mut self, first: Link) -> ImuReaderStats {
-        let mut link = Some(first);
-        let mut buf = [0u8; 4096];
-        let mut last_bytes = Instant::now();
-        let mut stalled = false;
-        loop {
-            loop {
-                match self.control.try_recv() {
-                    Ok(ImuControl::Stop) | Err(TryRecvError::Disconnected) => {
-                        if let Some(l) = link.take() {
-                            self.stop_streaming(l);
-                        }
-                        return self.finish();
-                    }
-                    Ok(ImuControl::Snapshot(reply)) => {
-                        let mut snap = self.stats.clone();
-                        if let Some(l) = &link {
-                            snap.add_decoder(l.decoder.stats());
-                        }
-                        if let Some(r) = self.fit.report() {
-                            snap.clock_fits.push(r);
-                        }
-                        let _ = reply.send(snap);
-                    }
-                    Err(TryRecvError::Empty) => break,
-                }
-            }
-            let Some(l) = link.as_mut() else {
-                std::thread::sleep(Duration::from_secs_f64(self.cfg.reconnect_interval_s));
-                if self.cfg.reconnect
-                    && let Some(new) = self.try_reconnect()
-                {
-                    link = Some(new);
-                    last_bytes = Instant::now();
-                    stalled = false;
-                }
-                continue;
-            };
-            let lost_reason = match l.port.read(&mut buf) {
-                Ok(0) => None,
-                Ok(n) => {
-                    let arrival = self.clock.now_s();
-                    last_bytes = Instant::now();
-                    stalled = false;
-                    let events = l.decoder.push(&buf[..n]);
-                    for e in events {
-                        self.on_event(e, arrival);
-                    }
-                    None
-                }
-                Err(e) if e.kind() == ErrorKind::TimedOut => {
-                    let quiet = last_bytes.elapsed().as_secs_f64();
-                    if !stalled && quiet > self.cfg.stall_timeout_s {
-                        stalled = true;
-                        self.stats.stalls += 1;
-                        // Release a packet held back for its framing check.
-                        let arrival = self.clock.now_s();
-                        for e in l.decoder.flush() {
-                            self.on_event(e, arrival);
-                        }
-                        self.warn(format!(
-                            "no data from the {} IMU for {:.1} s",
-                            self.cfg.segment, self.cfg.stall_timeout_s
-                        ));
-                    }
-                    (quiet > self.cfg.dropout_timeout_s)
-                        .then(|| format!("silent for {:.1} s (out of range?)", quiet))
-                }
-                Err(e) => Some(match e.kind() {
-                    ErrorKind::BrokenPipe => "the port hung up (device gone)".to_string(),
-                    _ => format!("read failed: {e}"),
-                }),
-            };
-            if let Some(reason) = lost_reason
-                && let Some(l) = link.take()
-            {
-                self.stats.add_decoder(l.decoder.stats());
-                self.release_held();
-                let at_s = self.clock.now_s();
-                self.after_outage = true;
-                self.stats.disconnects.push(ImuOutage {
-                    at_s,
-                    reason: reason.clone(),
-                    reconnected_at_s: None,
-                });
-                self.emit(ImuEvent::Disconnected {
-                    segment: self.cfg.segment,
-                    at_s,
-                    reason,
-                });
-            }
-        }
-    }
-
     fn stop_streaming(&mut self, mut l: Link) {
         let _ = l.send(&HostCommand::StopStreaming);
         // Keep what was in flight; the ACK of stop ends the stream.
@@ -749,23 +645,6 @@ impl ReaderLoop {
         }
         self.release_held();
         self.stats.add_decoder(l.decoder.stats());
-    }
-
-    fn try_reconnect(&mut self) -> Option<Link> {
-        let mut l = Link::open(&self.cfg).ok()?;
-        let setup = l.handshake(&self.cfg).ok()?;
-        let at_s = self.clock.now_s();
-        if let Some(o) = self.stats.disconnects.last_mut() {
-            o.reconnected_at_s = Some(at_s);
-        }
-        self.emit(ImuEvent::Reconnected {
-            segment: self.cfg.segment,
-            at_s,
-        });
-        self.channels = setup.inquiry.channels.clone();
-        self.period_ticks = u64::from(setup.inquiry.sampling_ticks.max(1));
-        self.limits = ImuLimits::from_ranges(&setup.inquiry.sensor_ranges());
-        Some(l)
     }
 
     fn on_event(&mut self, e: HostEvent, arrival_s: f64) {
@@ -938,6 +817,119 @@ impl ReaderLoop {
             self.stats.clock_fits.push(r);
         }
         std::mem::take(&mut self.stats)
+    }
+}
+
+/// The Shimmer on the shared serial-reader skeleton.
+impl SerialDevice for ReaderLoop {
+    type Link = Link;
+    type Control = ImuControl;
+    type Stats = ImuReaderStats;
+
+    fn port(link: &mut Link) -> &mut dyn serialport::SerialPort {
+        link.port.as_mut()
+    }
+
+    fn timing(&self) -> LinkTiming {
+        LinkTiming {
+            reconnect: self.cfg.reconnect,
+            reconnect_interval_s: self.cfg.reconnect_interval_s,
+            stall_timeout_s: self.cfg.stall_timeout_s,
+            // Bluetooth out of range goes quiet rather than failing the read.
+            dropout_timeout_s: Some(self.cfg.dropout_timeout_s),
+        }
+    }
+
+    fn now_s(&self) -> f64 {
+        self.clock.now_s()
+    }
+
+    fn controls(&self) -> &Receiver<ImuControl> {
+        &self.control
+    }
+
+    fn on_control(&mut self, c: ImuControl, link: &mut Option<Link>) -> Option<ImuReaderStats> {
+        match c {
+            ImuControl::Stop => return Some(self.stop(link.take())),
+            ImuControl::Snapshot(reply) => {
+                let mut snap = self.stats.clone();
+                if let Some(l) = link {
+                    snap.add_decoder(l.decoder.stats());
+                }
+                if let Some(r) = self.fit.report() {
+                    snap.clock_fits.push(r);
+                }
+                let _ = reply.send(snap);
+            }
+        }
+        None
+    }
+
+    fn stop(&mut self, link: Option<Link>) -> ImuReaderStats {
+        if let Some(l) = link {
+            self.stop_streaming(l);
+        }
+        self.finish()
+    }
+
+    fn on_bytes(&mut self, link: &mut Link, bytes: &[u8], arrival_s: f64) {
+        for e in link.decoder.push(bytes) {
+            self.on_event(e, arrival_s);
+        }
+    }
+
+    fn on_stall(&mut self, link: &mut Link) {
+        // Release a packet held back for its framing check.
+        let arrival = self.clock.now_s();
+        for e in link.decoder.flush() {
+            self.on_event(e, arrival);
+        }
+        self.warn(format!(
+            "no data from the {} IMU for {:.1} s",
+            self.cfg.segment, self.cfg.stall_timeout_s
+        ));
+    }
+
+    fn hung_up_reason(&self) -> &'static str {
+        "the port hung up (device gone)"
+    }
+
+    fn on_link_lost(&mut self, link: Link) {
+        self.stats.add_decoder(link.decoder.stats());
+        self.release_held();
+        self.after_outage = true;
+    }
+
+    fn on_disconnected(&mut self, at_s: f64, reason: String) {
+        self.emit(ImuEvent::Disconnected {
+            segment: self.cfg.segment,
+            at_s,
+            reason,
+        });
+    }
+
+    fn reopen(&mut self) -> Option<Link> {
+        let mut l = Link::open(&self.cfg).ok()?;
+        let setup = l.handshake(&self.cfg).ok()?;
+        self.channels = setup.inquiry.channels.clone();
+        self.period_ticks = u64::from(setup.inquiry.sampling_ticks.max(1));
+        self.limits = ImuLimits::from_ranges(&setup.inquiry.sensor_ranges());
+        Some(l)
+    }
+
+    fn on_reconnected(&mut self, at_s: f64) {
+        self.emit(ImuEvent::Reconnected {
+            segment: self.cfg.segment,
+            at_s,
+        });
+    }
+
+    fn stalls(&mut self) -> &mut u64 {
+        &mut self.stats.stalls
+    }
+
+    fn outages(&mut self) -> &mut Vec<Outage> {
+        &mut self.stats.disconnects
     }
 }
 
