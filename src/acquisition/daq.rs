@@ -8,12 +8,12 @@ use super::AcqError;
 use super::daq_checks::{DaqChecker, DaqLimits, Observation, StepEvent, reason};
 pub use super::serial_reader::Outage;
 use super::serial_reader::{self, LinkTiming, SerialDevice};
+use super::units::DaqUnits;
 use crate::clock::{ClockFit, ClockFitReport, SessionClock, Unwrapper};
 use crate::protocol::daq::{
     Command, DecoderStats, DeviceMessage, FrameDecoder, Ident, MAX_ANALOG, MAX_FRAME, RawFrame,
     status,
 };
-use crate::run::calibration::DaqUnits;
 use crossbeam_channel::{Receiver, Sender};
 use serde::{Deserialize, Serialize};
 use std::io::{ErrorKind, Read, Write};

@@ -6,6 +6,7 @@ pub mod daq;
 pub mod daq_checks;
 mod serial_reader;
 pub mod shimmer;
+pub mod units;
 
 use thiserror::Error;
 

@@ -2,6 +2,7 @@
 
 pub mod calibration;
 pub mod controller;
+pub mod daq_flags;
 pub mod db;
 pub mod disk;
 pub mod files;
