@@ -840,7 +840,8 @@ pub fn start_camera(
     sim: Option<&DaqSimulator>,
     station: &mut Station,
 ) -> Result<(), String> {
-    use crate::acquisition::camera::{CameraReader, DeviceCameraConfig, SyntheticCameraConfig};
+    use crate::acquisition::camera::{CameraReader, DeviceCameraConfig};
+    use crate::sim::camera::SyntheticCameraConfig;
     if c.no_camera {
         return Ok(());
     }

@@ -318,7 +318,7 @@ struct Film {
 }
 
 fn film_with(seed: u64, frames: usize, blur: bool, drops: Option<(f64, u32)>) -> Film {
-    use poolside::acquisition::camera::FrameDropper;
+    use poolside::sim::camera::FrameDropper;
     let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, seed));
     let rs = RenderSettings {
         motion_blur: blur,

@@ -1,8 +1,10 @@
 //! The virtual swimmer and the simulated devices.
 
+pub mod camera;
 pub mod daq;
 pub mod forward;
 pub mod pty;
+pub mod render;
 pub mod rng;
 pub mod shimmer;
 pub mod swimmer;

@@ -1,11 +1,11 @@
-//! Video: MJPEG-in-AVI files, JPEG rasters, the synthetic camera's
-//! renderer, de-interlacing, and the LED check on sync.
+//! Video: MJPEG-in-AVI files, JPEG rasters,
+//! de-interlacing, and the LED check on sync.
 
 pub mod avi;
 pub mod image;
 pub mod led;
 pub mod live;
-pub mod render;
+pub use crate::sim::render; // moved: issue 14 re-export
 pub mod tracking;
 
 use image::RgbImage;

@@ -3,9 +3,10 @@
 //! tiles, the swimmer in an orange suit with black markers at the joint
 //! centres (thesis fig. 6.1), and the sync LED in view.
 
-use super::image::RgbImage;
-use crate::sim::rng::Rng;
-use crate::sim::swimmer::{Landmark, Pose, VirtualSwimmer};
+use super::rng::Rng;
+use super::swimmer::VirtualSwimmer;
+use crate::body::{Landmark, Pose};
+use crate::video::image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 /// Everything about how the synthetic camera sees.
