@@ -4,10 +4,10 @@
 //!
 //! Frames: the filter's Earth frame is NWU (`x` magnetic north, `y` west,
 //! `z` up). The pool frame is the swimmer's global frame of
-//! [`crate::sim::swimmer`] (`x` along the pool in the swimming direction,
+//! [`crate::body`] (`x` along the pool in the swimming direction,
 //! `z` up), a heading turn of the Earth frame. A segment's body frame has
 //! `x` along the segment (the same direction as its
-//! [`crate::sim::swimmer::SegmentAngles`] angle: proximal to distal away from
+//! [`crate::body::SegmentAngles`] angle: proximal to distal away from
 //! the hip), `y` to the athlete's left, `z = x × y`; in the pool its
 //! rotation is a turn about `y` by minus the segment's global inclination.
 //!

@@ -5,6 +5,7 @@
 
 pub mod body;
 pub mod digitise;
+pub mod imu_angles;
 pub mod kinematics;
 pub mod lighthill;
 pub mod musculoskeletal;

@@ -14,17 +14,16 @@
 //!    sensor's segment must point along or against the direction of travel);
 //! 4. each segment's inclination in the pool's x–z plane, unwrapped and
 //!    interpolated onto one time grid, gives the joint angles through
-//!    [`crate::sim::swimmer::joint_angles_from_segments`]: the same ISB signs
+//!    [`crate::body::joint_angles_from_segments`]: the same ISB signs
 //!    and prone mapping as the video kinematics (knee flexion, hip flexion,
 //!    pelvis–thorax flexion positive; pelvic pitch positive for anterior tilt).
 
-use super::orientation::{
+use crate::analysis::orientation::{
     FilterSettings, Mounting, OrientationFilter, Quat, STANDARD_GRAVITY, Vec3, add, angle_between,
     calibration_up_vectors, heading_rotation, mounting_from_postures, norm, sagittal_inclination,
     sagittal_rotation, scale,
 };
-use crate::sim::shimmer::ImuSegment;
-use crate::sim::swimmer::{SegmentAngles, joint_angles_from_segments};
+use crate::body::{ImuSegment, SegmentAngles, joint_angles_from_segments};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -361,7 +360,7 @@ pub struct ImuAngles {
     pub pelvis_thorax: Vec<f64>,
     pub pelvic_pitch: Vec<f64>,
     /// Anatomical segment angles (CCW from anterior, as
-    /// [`crate::sim::swimmer::SegmentAngles`]), radians.
+    /// [`crate::body::SegmentAngles`]), radians.
     pub shank: Vec<f64>,
     pub thigh: Vec<f64>,
     pub pelvis: Vec<f64>,
