@@ -402,12 +402,33 @@ pub fn solve(kicks: usize, technique: crate::sim::swimmer::Technique) -> Result<
     Ok(())
 }
 
+/// Renders one frame of the virtual swimmer as the synthetic camera does
+/// (the frame period ends at `end_s`; exposure and blur as `rs` says;
+/// sensor noise; not interlaced), for tests and benchmarks. Returns the
+/// instant the true positions belong to: mid-exposure.
+pub fn render_exposure(
+    sw: &crate::sim::swimmer::VirtualSwimmer,
+    end_s: f64,
+    fps: f64,
+    rs: &crate::video::render::RenderSettings,
+    rng: &mut crate::sim::rng::Rng,
+    scratch: &mut crate::video::render::ExposureScratch,
+    out: &mut crate::video::image::RgbImage,
+) -> f64 {
+    use crate::video::render;
+    let (a, b) = render::exposure_window(end_s, 1.0 / fps, rs);
+    render::render_exposure(sw, a, b, 0.0, rs, scratch, out);
+    render::add_noise(out, rs.noise_sd, rng);
+    0.5 * (a + b)
+}
+
 pub fn tracking(frames: usize) -> Result<(), String> {
+    use crate::body::MARKED;
     use crate::sim::rng::Rng;
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
     use crate::video::image::RgbImage;
     use crate::video::render::{RenderSettings, view_at};
-    use crate::video::tracking::{MARKED, TrackerSettings, detect, render_exposure, track};
+    use crate::video::tracking::{TrackerSettings, detect, track};
     let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
     let rs = RenderSettings {
         motion_blur: true,

@@ -390,10 +390,11 @@ fn solver_recovers_the_truth_from_true_points() {
 /// 50 fps, motion blur, sensor noise 2, JPEG 85) and tracked: the solver's
 /// input a recording gives, in pixels, scaled from the athlete's height.
 fn filmed_input(sw: &VirtualSwimmer, t0: f64, frames: usize, smoothing: Smoothing) -> SolveInput {
+    use poolside::bench::render_exposure;
     use poolside::sim::rng::Rng;
     use poolside::video::image::RgbImage;
     use poolside::video::render::RenderSettings;
-    use poolside::video::tracking::{TrackerSettings, detect, render_exposure, track_with_times};
+    use poolside::video::tracking::{TrackerSettings, detect, track_with_times};
     let fps = 50.0;
     let rs = RenderSettings {
         motion_blur: true,

@@ -7,6 +7,7 @@
 //! position over the exposure, which differs from that by T²/24 times its
 //! acceleration (≤ 0.3 px for the toe).
 
+use poolside::bench::render_exposure;
 use poolside::model::body::BodyModel;
 use poolside::model::kinematics::{JointSeries, LOW_CONFIDENCE};
 use poolside::model::solve::{SolveInput, SolveSettings, VelocityInput, solve};
@@ -14,9 +15,7 @@ use poolside::sim::rng::Rng;
 use poolside::sim::swimmer::{Joint, SwimmerParams, Technique, VirtualSwimmer};
 use poolside::video::image::RgbImage;
 use poolside::video::render::{RenderSettings, view_at};
-use poolside::video::tracking::{
-    MARKED, TrackerSettings, detect, render_exposure, track, track_with_times,
-};
+use poolside::video::tracking::{MARKED, TrackerSettings, detect, track, track_with_times};
 
 const FPS: f64 = 50.0;
 const T0: f64 = 0.7;

@@ -23,6 +23,7 @@
 //! rejection of disturbed references, a start-up gain ramp and an integral
 //! gyro-bias estimate; about 200 lines of `f64`.
 
+use nalgebra::{Matrix3, Quaternion, Rotation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -73,45 +74,43 @@ pub fn angle_between(a: Vec3, b: Vec3) -> f64 {
 /// A 3×3 rotation matrix, rows first.
 pub type Mat3 = [[f64; 3]; 3];
 
+/// As nalgebra's matrix.
+pub fn to_matrix3(m: &Mat3) -> Matrix3<f64> {
+    Matrix3::new(
+        m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
+    )
+}
+
+/// From nalgebra's matrix.
+pub fn from_matrix3(m: &Matrix3<f64>) -> Mat3 {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+}
+
 pub fn mat_vec(m: &Mat3, v: Vec3) -> Vec3 {
-    [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
+    (to_matrix3(m) * Vector3::from(v)).into()
 }
 
 pub fn mat_t_vec(m: &Mat3, v: Vec3) -> Vec3 {
-    [
-        m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
-        m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
-        m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2],
-    ]
+    to_matrix3(m).tr_mul(&Vector3::from(v)).into()
 }
 
 pub fn mat_mul(a: &Mat3, b: &Mat3) -> Mat3 {
-    let mut out = [[0.0; 3]; 3];
-    for (i, row) in out.iter_mut().enumerate() {
-        for (j, o) in row.iter_mut().enumerate() {
-            *o = (0..3).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    out
+    from_matrix3(&(to_matrix3(a) * to_matrix3(b)))
 }
 
 pub fn transpose(m: &Mat3) -> Mat3 {
-    let mut t = [[0.0; 3]; 3];
-    for (i, row) in m.iter().enumerate() {
-        for (j, v) in row.iter().enumerate() {
-            t[j][i] = *v;
-        }
-    }
-    t
+    from_matrix3(&to_matrix3(m).transpose())
 }
 
 /// A matrix whose columns are `a`, `b`, `c`.
 pub fn from_columns(a: Vec3, b: Vec3, c: Vec3) -> Mat3 {
-    [[a[0], b[0], c[0]], [a[1], b[1], c[1]], [a[2], b[2], c[2]]]
+    from_matrix3(&Matrix3::from_columns(&[a.into(), b.into(), c.into()]))
 }
 
 /// A unit quaternion `w + xi + yj + zk`. As a rotation from frame A to
-/// frame B it maps A-coordinates to B-coordinates: `v_B = q v_A q*`.
+/// frame B it maps A-coordinates to B-coordinates: `v_B = q v_A q*`. The
+/// arithmetic is nalgebra's [`UnitQuaternion`]; this type is the plain
+/// `{w, x, y, z}` written to the run folder's files.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Quat {
     pub w: f64,
@@ -138,13 +137,22 @@ impl Quat {
         Self { w, x, y, z }
     }
 
+    /// As nalgebra's unit quaternion (taken as unit, not renormalised).
+    pub fn to_nalgebra(self) -> UnitQuaternion<f64> {
+        UnitQuaternion::new_unchecked(Quaternion::new(self.w, self.x, self.y, self.z))
+    }
+
+    pub fn from_nalgebra(q: &Quaternion<f64>) -> Self {
+        Self::new(q.w, q.i, q.j, q.k)
+    }
+
     /// Rotation by `angle` (rad) about `axis` (any length; zero gives identity).
     pub fn from_axis_angle(axis: Vec3, angle: f64) -> Self {
         let Some(u) = normalized(axis) else {
             return Self::IDENTITY;
         };
-        let (s, c) = (angle / 2.0).sin_cos();
-        Self::new(c, u[0] * s, u[1] * s, u[2] * s)
+        let q = UnitQuaternion::from_axis_angle(&Unit::new_unchecked(Vector3::from(u)), angle);
+        Self::from_nalgebra(q.quaternion())
     }
 
     /// The rotation `exp(v / 2)`: turning by `|v|` about `v`.
@@ -174,84 +182,36 @@ impl Quat {
 
     /// Hamilton product `self ⊗ o` (apply `o` first, then `self`).
     pub fn compose(self, o: Quat) -> Quat {
-        Quat::new(
-            self.w * o.w - self.x * o.x - self.y * o.y - self.z * o.z,
-            self.w * o.x + self.x * o.w + self.y * o.z - self.z * o.y,
-            self.w * o.y - self.x * o.z + self.y * o.w + self.z * o.x,
-            self.w * o.z + self.x * o.y - self.y * o.x + self.z * o.w,
-        )
+        Self::from_nalgebra(&(self.to_nalgebra().into_inner() * o.to_nalgebra().into_inner()))
     }
 
     pub fn rotate(&self, v: Vec3) -> Vec3 {
-        mat_vec(&self.to_matrix(), v)
+        self.to_nalgebra()
+            .transform_vector(&Vector3::from(v))
+            .into()
     }
 
     /// The inverse rotation of `v`.
     pub fn rotate_inverse(&self, v: Vec3) -> Vec3 {
-        mat_t_vec(&self.to_matrix(), v)
+        self.to_nalgebra()
+            .inverse_transform_vector(&Vector3::from(v))
+            .into()
     }
 
     pub fn to_matrix(&self) -> Mat3 {
-        let Quat { w, x, y, z } = *self;
-        [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - w * z),
-                2.0 * (x * z + w * y),
-            ],
-            [
-                2.0 * (x * y + w * z),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - w * x),
-            ],
-            [
-                2.0 * (x * z - w * y),
-                2.0 * (y * z + w * x),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
-        ]
+        from_matrix3(self.to_nalgebra().to_rotation_matrix().matrix())
     }
 
-    /// From a rotation matrix (Shepperd's method, stable for every angle).
+    /// From a rotation matrix (nalgebra's, Shepperd's method: stable for
+    /// every angle).
     pub fn from_matrix(m: &Mat3) -> Quat {
-        let tr = m[0][0] + m[1][1] + m[2][2];
-        let q = if tr > 0.0 {
-            let s = (tr + 1.0).sqrt() * 2.0;
-            Quat::new(
-                s / 4.0,
-                (m[2][1] - m[1][2]) / s,
-                (m[0][2] - m[2][0]) / s,
-                (m[1][0] - m[0][1]) / s,
-            )
-        } else if m[0][0] > m[1][1] && m[0][0] > m[2][2] {
-            let s = (1.0 + m[0][0] - m[1][1] - m[2][2]).sqrt() * 2.0;
-            Quat::new(
-                (m[2][1] - m[1][2]) / s,
-                s / 4.0,
-                (m[0][1] + m[1][0]) / s,
-                (m[0][2] + m[2][0]) / s,
-            )
-        } else if m[1][1] > m[2][2] {
-            let s = (1.0 + m[1][1] - m[0][0] - m[2][2]).sqrt() * 2.0;
-            Quat::new(
-                (m[0][2] - m[2][0]) / s,
-                (m[0][1] + m[1][0]) / s,
-                s / 4.0,
-                (m[1][2] + m[2][1]) / s,
-            )
-        } else {
-            let s = (1.0 + m[2][2] - m[0][0] - m[1][1]).sqrt() * 2.0;
-            Quat::new(
-                (m[1][0] - m[0][1]) / s,
-                (m[0][2] + m[2][0]) / s,
-                (m[1][2] + m[2][1]) / s,
-                s / 4.0,
-            )
-        };
-        q.normalize()
+        let r = Rotation3::from_matrix_unchecked(to_matrix3(m));
+        Self::from_nalgebra(UnitQuaternion::from_rotation_matrix(&r).quaternion()).normalize()
     }
 
-    /// The rotation angle between two orientations, radians, in [0, π].
+    /// The rotation angle between two orientations, radians, in [0, π]. By
+    /// atan2 rather than nalgebra's `angle_to`, whose acos resolves no
+    /// angle under ~3e-8 rad (the round-trip test asks 1e-9).
     pub fn angle_to(&self, o: &Quat) -> f64 {
         let d = self.conj().compose(*o);
         let v = (d.x * d.x + d.y * d.y + d.z * d.z).sqrt();
@@ -277,14 +237,12 @@ impl Quat {
 /// inclination (in the x–z plane, counter-clockwise from +x) is `g`: it
 /// takes the body `x` axis to `(cos g, 0, sin g)`.
 pub fn sagittal_rotation(g: f64) -> Mat3 {
-    let (s, c) = g.sin_cos();
-    [[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]]
+    from_matrix3(Rotation3::from_axis_angle(&Vector3::y_axis(), -g).matrix())
 }
 
 /// Rotation about `z` (a heading turn) by `psi`.
 pub fn heading_rotation(psi: f64) -> Mat3 {
-    let (s, c) = psi.sin_cos();
-    [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    from_matrix3(Rotation3::from_axis_angle(&Vector3::z_axis(), psi).matrix())
 }
 
 /// Sensor-to-Earth rotation from one gravity and one field measurement

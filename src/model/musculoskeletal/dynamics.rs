@@ -9,6 +9,7 @@
 //! `α_child = α_parent + sign_j θ_j`. Gravity is −z.
 
 use super::model::Model;
+use nalgebra::{DMatrix, DVector};
 
 pub const G_M_S2: f64 = 9.81;
 pub const WATER_KG_M3: f64 = 1000.0;
@@ -295,39 +296,15 @@ pub fn forward_dynamics(
     solve_dense(m0, rhs, nq)
 }
 
-/// Gaussian elimination with partial pivoting (the mass matrix is small
-/// and symmetric positive definite).
-fn solve_dense(mut a: Vec<f64>, mut b: Vec<f64>, n: usize) -> Vec<f64> {
-    for col in 0..n {
-        let piv = (col..n)
-            .max_by(|&i, &j| a[i * n + col].abs().total_cmp(&a[j * n + col].abs()))
-            .unwrap_or(col);
-        if piv != col {
-            for k in 0..n {
-                a.swap(col * n + k, piv * n + k);
-            }
-            b.swap(col, piv);
-        }
-        let d = a[col * n + col];
-        if d.abs() < 1e-300 {
-            continue;
-        }
-        for r in col + 1..n {
-            let f = a[r * n + col] / d;
-            for k in col..n {
-                a[r * n + k] -= f * a[col * n + k];
-            }
-            b[r] -= f * b[col];
-        }
-    }
-    let mut x = vec![0.0; n];
-    for r in (0..n).rev() {
-        let mut s = b[r];
-        for k in r + 1..n {
-            s -= a[r * n + k] * x[k];
-        }
-        let d = a[r * n + r];
-        x[r] = if d.abs() < 1e-300 { 0.0 } else { s / d };
-    }
-    x
+/// Solves `M x = b` for the mass matrix (small, symmetric positive
+/// definite): Cholesky, with LU for a matrix round-off left indefinite;
+/// zeros if singular.
+fn solve_dense(a: Vec<f64>, b: Vec<f64>, n: usize) -> Vec<f64> {
+    let m = DMatrix::from_row_slice(n, n, &a);
+    let b = DVector::from_vec(b);
+    let x = match m.clone().cholesky() {
+        Some(ch) => Some(ch.solve(&b)),
+        None => m.lu().solve(&b),
+    };
+    x.map_or_else(|| vec![0.0; n], |x| x.as_slice().to_vec())
 }

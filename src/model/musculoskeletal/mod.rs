@@ -13,10 +13,10 @@ use crate::analysis::quintic::{Interpolant, SplineKind};
 /// The splines of the coordinates in time: their second derivatives are
 /// the segments' accelerations (see [`crate::analysis::quintic`]).
 pub(crate) const TIME_SPLINE: SplineKind = SplineKind::Quintic;
+use crate::body::{JointAngles, Pose, Segment, joint_angles_from_segments};
 use crate::model::recruitment::{
     Recruiter, RecruitmentRecord, RecruitmentSettings, RecruitmentStatus,
 };
-use crate::sim::swimmer::{JointAngles, Pose, Segment, joint_angles_from_segments};
 use dynamics::{IdSample, inverse_dynamics};
 use model::Model;
 use serde::{Deserialize, Serialize};
@@ -89,7 +89,7 @@ impl Motion {
     /// From landmark poses (video kinematics or the virtual swimmer): the
     /// root at the hip, the pelvis's rotation, the joint angles.
     pub fn from_poses(model: &Model, t_s: &[f64], poses: &[Pose]) -> Result<Self, MusculoError> {
-        use crate::sim::swimmer::{Landmark as L, SegmentAngles};
+        use crate::body::{Landmark as L, SegmentAngles};
         if t_s.len() != poses.len() || t_s.len() < 4 {
             return Err(MusculoError::Kinematics(format!(
                 "{} frames and {} poses: need at least 4 matching frames",

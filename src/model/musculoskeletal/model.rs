@@ -30,7 +30,7 @@ pub struct SegmentDef {
     pub name: String,
     pub parent: Option<String>,
     pub joint: Option<String>,
-    /// Which kinematic segment drives it (sim::swimmer::Segment names).
+    /// Which kinematic segment drives it (crate::body::Segment names).
     pub kinematic_segment: String,
     /// Which measured length scales it.
     pub length: String,
@@ -166,7 +166,7 @@ impl Lengths {
         })
     }
 
-    pub fn from_swimmer(l: &crate::sim::swimmer::SegmentLengths, stature_m: f64) -> Self {
+    pub fn from_swimmer(l: &crate::body::SegmentLengths, stature_m: f64) -> Self {
         Self {
             stature_m,
             hip_to_knee_m: l.thigh_m,
@@ -186,7 +186,7 @@ pub struct Body {
     pub parent: Option<usize>,
     /// Index into `joints` of the joint to its parent.
     pub joint: Option<usize>,
-    pub kinematic_segment: crate::sim::swimmer::Segment,
+    pub kinematic_segment: crate::body::Segment,
     pub standing_angle_rad: f64,
     pub length_m: f64,
     /// Distal joint position in the segment frame (for children).
@@ -226,8 +226,8 @@ pub struct Model {
     pub mass_kg: f64,
 }
 
-fn kin_segment(name: &str) -> Option<crate::sim::swimmer::Segment> {
-    use crate::sim::swimmer::Segment as S;
+fn kin_segment(name: &str) -> Option<crate::body::Segment> {
+    use crate::body::Segment as S;
     Some(match name {
         "foot" => S::Foot,
         "shank" => S::Shank,
@@ -428,7 +428,7 @@ impl ModelDef {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::swimmer::SegmentLengths;
+    use crate::body::SegmentLengths;
 
     fn lengths() -> Lengths {
         Lengths::from_swimmer(&SegmentLengths::from_height(1.82), 1.82)

@@ -196,7 +196,7 @@ pub fn strength(m: &Muscle, lmt_m: f64, lmt_dot_m_s: f64) -> (f64, bool) {
 mod tests {
     use super::super::model::{Lengths, ModelDef};
     use super::*;
-    use crate::sim::swimmer::{JointAngles, SegmentLengths};
+    use crate::body::{JointAngles, SegmentLengths};
 
     fn model() -> Model {
         ModelDef::default_model()

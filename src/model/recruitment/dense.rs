@@ -1,5 +1,7 @@
 //! Dense helpers on the row-major `M` (`n_dof × n_muscles`): capacities,
-//! infeasibility tests and the balance polish.
+//! infeasibility tests, the balance polish and the semidefinite solve.
+
+use nalgebra::{DMatrix, DVector};
 
 /// Per-dof moment capacity `S_j = Σ_i |M_ji|` (N·m), floored at 1 N·m.
 pub(super) fn dof_scales(m: &[f64], k: usize, n: usize) -> Vec<f64> {
@@ -90,7 +92,7 @@ pub(super) fn polish(m: &[f64], target: &[f64], unmet: &[bool], k: usize, n: usi
                 g[q * kr + p] = v;
             }
         }
-        let lambda = ldl_solve_psd(&mut g, &res, kr);
+        let lambda = solve_psd(&g, &res, kr);
         for i in 0..n {
             let mt_l: f64 = rows
                 .iter()
@@ -110,48 +112,29 @@ pub(super) fn polish(m: &[f64], target: &[f64], unmet: &[bool], k: usize, n: usi
 }
 
 /// Solve `G x = r` for symmetric positive semidefinite `G` (row-major,
-/// overwritten) by LDLᵀ, dropping pivots below 1e-13 of the largest
-/// diagonal (their components of `x` are set to zero).
-pub(super) fn ldl_solve_psd(g: &mut [f64], r: &[f64], n: usize) -> Vec<f64> {
-    let maxdiag = (0..n).map(|i| g[i * n + i]).fold(0.0f64, f64::max);
-    let tol = 1e-13 * maxdiag;
-    let mut dvec = vec![0.0; n];
-    // In-place: lower triangle holds L (unit diagonal implied).
-    for j in 0..n {
-        let mut dj = g[j * n + j];
-        for p in 0..j {
-            dj -= g[j * n + p] * g[j * n + p] * dvec[p];
-        }
-        if dj <= tol {
-            dvec[j] = 0.0;
-            for i in j + 1..n {
-                g[i * n + j] = 0.0;
-            }
-            continue;
-        }
-        dvec[j] = dj;
-        for i in j + 1..n {
-            let mut v = g[i * n + j];
-            for p in 0..j {
-                v -= g[i * n + p] * g[j * n + p] * dvec[p];
-            }
-            g[i * n + j] = v / dj;
+/// `n × n`). Positive definite with every pivot above 1e-13 of the largest
+/// diagonal: Cholesky. Otherwise (a dof with no active muscle, a redundant
+/// row) the least-norm solution over the eigenvectors whose eigenvalues
+/// exceed 1e-13 of the largest, so components along a null direction are
+/// zero rather than amplified.
+pub(super) fn solve_psd(g: &[f64], r: &[f64], n: usize) -> Vec<f64> {
+    let gm = DMatrix::from_row_slice(n, n, g);
+    let rv = DVector::from_column_slice(r);
+    let maxdiag = gm.diagonal().iter().copied().fold(0.0f64, f64::max);
+    if let Some(ch) = gm.clone().cholesky() {
+        let l = ch.l_dirty();
+        if (0..n).all(|j| l[(j, j)] * l[(j, j)] > 1e-13 * maxdiag) {
+            return ch.solve(&rv).as_slice().to_vec();
         }
     }
-    // Forward (L y = r), diagonal, backward (Lᵀ x = z).
-    let mut y = r.to_vec();
-    for i in 0..n {
-        for p in 0..i {
-            y[i] -= g[i * n + p] * y[p];
+    let e = gm.symmetric_eigen();
+    let tol = 1e-13 * e.eigenvalues.iter().copied().fold(maxdiag, f64::max);
+    let mut x = DVector::zeros(n);
+    for (i, &l) in e.eigenvalues.iter().enumerate() {
+        if l > tol {
+            let v = e.eigenvectors.column(i);
+            x += v * (v.dot(&rv) / l);
         }
     }
-    for i in 0..n {
-        y[i] = if dvec[i] > 0.0 { y[i] / dvec[i] } else { 0.0 };
-    }
-    for i in (0..n).rev() {
-        for p in i + 1..n {
-            y[i] -= g[p * n + i] * y[p];
-        }
-    }
-    y
+    x.as_slice().to_vec()
 }

@@ -2,7 +2,7 @@
 //! Newton on the min/max dual and primal–dual Newton on the polynomial KKT
 //! system, plus the min/max LP-dual certificate.
 
-use super::dense::{ldl_solve_psd, row_dot};
+use super::dense::{row_dot, solve_psd};
 
 /// Outcome of a Newton refinement.
 pub(super) struct NewtonResult {
@@ -90,7 +90,7 @@ pub(super) fn minmax_certificate(
                 g[q * r + p] = v;
             }
         }
-        let y = ldl_solve_psd(&mut g, &res, r);
+        let y = solve_psd(&g, &res, r);
         for (p, row) in rows.iter().enumerate() {
             for j in 0..k {
                 lam[j] += row[j] * y[p];
@@ -241,7 +241,7 @@ pub(super) fn minmax_newton(
             jm[j * k + j] += 1e-9 * maxdiag;
         }
         let grad: Vec<f64> = f.iter().map(|x| -x).collect();
-        let delta = ldl_solve_psd(&mut jm, &grad, k);
+        let delta = solve_psd(&jm, &grad, k);
         let slope: f64 = grad.iter().zip(&delta).map(|(g, s)| g * s).sum();
         if !(slope > 0.0 && slope.is_finite()) {
             return NewtonResult::fail(it + 1);
@@ -427,7 +427,7 @@ pub(super) fn poly_newton(
                 jm[qj * k + pj] = v;
             }
         }
-        let dl = ldl_solve_psd(&mut jm, &rhs, k);
+        let dl = solve_psd(&jm, &rhs, k);
         let mtdl = transpose_mul(m, k, n, &dl);
         let da: Vec<f64> = (0..n).map(|i| hinv[i] * (mtdl[i] - r[i])).collect();
         // Largest step keeping free activities inside [0, a_max].

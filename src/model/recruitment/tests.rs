@@ -755,3 +755,117 @@ fn timing_900_frames() {
         );
     }
 }
+
+/// The hand-written LDLᵀ this module used before nalgebra (pivots under
+/// 1e-13 of the largest diagonal dropped), kept as the reference for
+/// [`dense::solve_psd`].
+fn ldl_reference(g: &mut [f64], r: &[f64], n: usize) -> Vec<f64> {
+    let maxdiag = (0..n).map(|i| g[i * n + i]).fold(0.0f64, f64::max);
+    let tol = 1e-13 * maxdiag;
+    let mut dvec = vec![0.0; n];
+    for j in 0..n {
+        let mut dj = g[j * n + j];
+        for p in 0..j {
+            dj -= g[j * n + p] * g[j * n + p] * dvec[p];
+        }
+        if dj <= tol {
+            for i in j + 1..n {
+                g[i * n + j] = 0.0;
+            }
+            continue;
+        }
+        dvec[j] = dj;
+        for i in j + 1..n {
+            let mut v = g[i * n + j];
+            for p in 0..j {
+                v -= g[i * n + p] * g[j * n + p] * dvec[p];
+            }
+            g[i * n + j] = v / dj;
+        }
+    }
+    let mut y = r.to_vec();
+    for i in 0..n {
+        for p in 0..i {
+            y[i] -= g[i * n + p] * y[p];
+        }
+    }
+    for i in 0..n {
+        y[i] = if dvec[i] > 0.0 { y[i] / dvec[i] } else { 0.0 };
+    }
+    for i in (0..n).rev() {
+        for p in i + 1..n {
+            y[i] -= g[p * n + i] * y[p];
+        }
+    }
+    y
+}
+
+/// `G = A Aᵀ` for a `k × m` `A` of pseudo-random entries (rank `min(k, m)`).
+fn gram(k: usize, m: usize, seed: u64) -> Vec<f64> {
+    let mut x = seed;
+    let mut a = vec![0.0; k * m];
+    for v in &mut a {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        *v = (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+    }
+    let mut g = vec![0.0; k * k];
+    for p in 0..k {
+        for q in 0..k {
+            g[p * k + q] = (0..m).map(|i| a[p * m + i] * a[q * m + i]).sum();
+        }
+    }
+    g
+}
+
+#[test]
+fn psd_solve_matches_the_ldl_on_definite_systems_and_solves_semidefinite_ones() {
+    for (k, m, seed) in [(3, 8, 1), (6, 20, 2), (10, 30, 3)] {
+        let g = gram(k, m, seed);
+        let r: Vec<f64> = (0..k).map(|j| j as f64 - 1.5).collect();
+        let x = dense::solve_psd(&g, &r, k);
+        let y = ldl_reference(&mut g.clone(), &r, k);
+        for (a, b) in x.iter().zip(&y) {
+            assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{a} vs {b}");
+        }
+    }
+    // Rank 2 in 4 dimensions, right-hand side in the range: G x = r holds.
+    let (k, m) = (4, 2);
+    let g = gram(k, m, 7);
+    let r: Vec<f64> = (0..k)
+        .map(|p| (0..k).map(|q| g[p * k + q] * (q as f64 + 1.0)).sum())
+        .collect();
+    let x = dense::solve_psd(&g, &r, k);
+    for p in 0..k {
+        let gx: f64 = (0..k).map(|q| g[p * k + q] * x[q]).sum();
+        assert!((gx - r[p]).abs() < 1e-9, "{gx} vs {}", r[p]);
+    }
+}
+
+/// Figures only (`cargo test --lib psd_solve_timing -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn psd_solve_timing() {
+    for k in [4, 8, 12] {
+        let g = gram(k, 3 * k, k as u64);
+        let r = vec![1.0; k];
+        let reps = 200_000;
+        let t0 = Instant::now();
+        let mut s = 0.0;
+        for _ in 0..reps {
+            s += dense::solve_psd(std::hint::black_box(&g), &r, k)[0];
+        }
+        let na = t0.elapsed().as_secs_f64() / reps as f64;
+        let t0 = Instant::now();
+        for _ in 0..reps {
+            s += ldl_reference(&mut std::hint::black_box(g.clone()), &r, k)[0];
+        }
+        let ldl = t0.elapsed().as_secs_f64() / reps as f64;
+        println!(
+            "k = {k}: nalgebra {:.2} µs, hand LDL {:.2} µs ({s:.1})",
+            na * 1e6,
+            ldl * 1e6
+        );
+    }
+}
