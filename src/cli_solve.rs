@@ -2,12 +2,13 @@
 //! kinematics CSV (`docs/kinematics.md`).
 
 use crate::model::body::BodyModel;
+use crate::model::chain::{
+    Smoothing, SolveInput, SolveSettings, VelocityInput, solve_chain, summary,
+};
 use crate::model::kinematics::PointSeries;
 use crate::model::recruitment::{Criterion, RecruitmentSettings};
-use crate::model::run_solve::{RunSolveSettings, solve_run};
-use crate::model::solve::{
-    RunOverrides, Smoothing, SolveInput, SolveSettings, VelocityInput, input_from_run, solve,
-    summary, write_outputs,
+use crate::solve_run::{
+    RunOverrides, RunSolveSettings, input_from_run, solve_saved_run, write_outputs,
 };
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -181,7 +182,7 @@ pub fn run(a: &SolveArgs) -> Result<(), String> {
             mass_kg: a.mass,
             body: a.body.is_some().then(|| body.clone()),
         };
-        let done = solve_run(dir, &s, &|_, _| true).map_err(|e| e.to_string())?;
+        let done = solve_saved_run(dir, &s, &|_, _| true).map_err(|e| e.to_string())?;
         println!("{}", done.summary);
         if let Some(e) = &done.db_error {
             println!("note: the database was not updated: {e}");
@@ -254,7 +255,7 @@ pub fn run(a: &SolveArgs) -> Result<(), String> {
             )
         }
     };
-    let out = solve(&input).map_err(|e| e.to_string())?;
+    let out = solve_chain(&input).map_err(|e| e.to_string())?;
     let files = write_outputs(&out_dir, &out)?;
     println!("{}", summary(&out));
     for f in files {

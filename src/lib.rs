@@ -26,6 +26,7 @@ pub mod protocol;
 pub mod recorder;
 pub mod run;
 pub mod sim;
+pub mod solve_run;
 pub mod text;
 pub mod ui;
 pub mod video;

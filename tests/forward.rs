@@ -4,8 +4,10 @@
 //!
 //! Figures: `cargo test --test forward -- --nocapture --include-ignored`.
 
+use poolside::model::chain::{
+    Smoothing, SolveInput, SolveOutput, SolveSettings, VelocityInput, solve_chain,
+};
 use poolside::model::kinematics::{N_POINTS, PointSeries, Units};
-use poolside::model::solve::{Smoothing, SolveInput, SolveOutput, SolveSettings, VelocityInput};
 use poolside::sim::forward::{ForwardSwimmer, TruthSample};
 use poolside::sim::swimmer::{Dynamics, SwimmerParams, Technique, VirtualSwimmer};
 
@@ -322,7 +324,7 @@ fn report(tech: Technique, label: &str, r: &Recovery) {
 fn solve_truth(tech: Technique, smoothing: Smoothing, label: &str) -> Recovery {
     let sw = swimmer(tech);
     let input = input_from_truth(&sw, 1.0, 8, smoothing);
-    let out = poolside::model::solve::solve(&input).expect("the solve runs");
+    let out = solve_chain(&input).expect("the solve runs");
     let r = recovery(&sw, &out);
     report(tech, label, &r);
     let m = out.muscles.as_ref().unwrap();
@@ -449,7 +451,7 @@ fn solver_recovers_the_truth_from_tracked_video() {
         let input = filmed_input(&sw, 1.0, 250, Smoothing::default());
         let mut thesis = input.clone();
         thesis.settings.smoothing = Smoothing::Butterworth { cutoff_hz: 6.0 };
-        let out = poolside::model::solve::solve(&thesis).expect("the solve runs");
+        let out = solve_chain(&thesis).expect("the solve runs");
         report(
             tech,
             "tracked video, 6 Hz Butterworth",
@@ -459,13 +461,13 @@ fn solver_recovers_the_truth_from_tracked_video() {
         second.settings.smoothing = Smoothing::KickButterworth {
             cutoff_per_kick: 3.0,
         };
-        let out = poolside::model::solve::solve(&second).expect("the solve runs");
+        let out = solve_chain(&second).expect("the solve runs");
         report(
             tech,
             "tracked video, kick:3 (second order)",
             &recovery(&sw, &out),
         );
-        let out = poolside::model::solve::solve(&input).expect("the solve runs");
+        let out = solve_chain(&input).expect("the solve runs");
         let r = recovery(&sw, &out);
         report(tech, "tracked video, default (kick4:3, reduction)", &r);
         for (n, e) in &r.torque_error {

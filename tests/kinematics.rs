@@ -8,8 +8,8 @@
 //! acceleration (≤ 0.3 px for the toe).
 
 use poolside::model::body::BodyModel;
+use poolside::model::chain::{SolveInput, SolveSettings, VelocityInput, solve_chain};
 use poolside::model::kinematics::{JointSeries, LOW_CONFIDENCE};
-use poolside::model::solve::{SolveInput, SolveSettings, VelocityInput, solve};
 use poolside::sim::rng::Rng;
 use poolside::sim::swimmer::{Joint, SwimmerParams, Technique, VirtualSwimmer};
 use poolside::video::image::RgbImage;
@@ -162,7 +162,7 @@ fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
         notes: vec![],
         extra: vec![],
     };
-    let out = solve(&input).unwrap();
+    let out = solve_chain(&input).unwrap();
     assert_eq!(
         out.quality.thrust_verdict,
         poolside::model::results::Verdict::Valid,

@@ -4,7 +4,7 @@
 //! and the effect of the angle filter on the mean thrust.
 
 use poolside::bench::synthetic_solve_input_for;
-use poolside::model::solve::{Smoothing, solve};
+use poolside::model::chain::{Smoothing, solve_chain};
 use poolside::sim::swimmer::Technique;
 
 /// The work–energy balance of the inverse dynamics over whole kicks closes
@@ -17,7 +17,7 @@ use poolside::sim::swimmer::Technique;
 fn energy_closes_on_t1_and_t2() {
     for tech in [Technique::T1, Technique::T2] {
         let input = synthetic_solve_input_for(10, tech);
-        let out = solve(&input).unwrap();
+        let out = solve_chain(&input).unwrap();
         let m = out.muscles.as_ref().expect("muscles ran");
         let e = &m.energy;
         let lh = &out.lighthill;
@@ -98,7 +98,7 @@ fn angle_filter_effect_on_mean_thrust() {
             let mut input = synthetic_solve_input_for(10, tech);
             input.settings.muscles = false;
             input.settings.smoothing = smoothing;
-            let out = solve(&input).unwrap();
+            let out = solve_chain(&input).unwrap();
             (out.lighthill.mean_thrust_n, out.kick_amplitude_m.unwrap())
         };
         let (none, amp) = mean(Smoothing::None);

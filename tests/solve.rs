@@ -6,9 +6,9 @@
 mod common;
 
 use poolside::bench::synthetic_solve_input;
+use poolside::model::chain::{VelocityInput, solve_chain};
 use poolside::model::kinematics::{N_POINTS, PointSeries, Units};
 use poolside::model::results::Verdict;
-use poolside::model::solve::{VelocityInput, solve};
 use poolside::sim::swimmer::Landmark;
 use std::f64::consts::PI;
 
@@ -198,7 +198,7 @@ fn thesis_observations_on_the_swimmer_presets() {
     ] {
         let mut input = synthetic_solve_input_for(10, tech);
         input.settings.muscles = false;
-        let out = solve(&input).unwrap();
+        let out = solve_chain(&input).unwrap();
         let r = &out.lighthill;
         let foot = out.thrust_share("foot").unwrap_or(f64::NAN);
         let peaks: Vec<usize> = out.kicks.iter().map(|k| k.positive_thrust_peaks).collect();
@@ -261,7 +261,7 @@ fn degenerate_input_is_a_message_or_an_invalid_result() {
         input.kinematics.points[f][Landmark::Knee.index()] = [f64::NAN, f64::NAN];
     }
     input.kinematics.points[40][Landmark::Wrist.index()][1] = f64::NAN;
-    let out = solve(&input).unwrap();
+    let out = solve_chain(&input).unwrap();
     assert!(out.kicks.len() >= 3 && out.lighthill.mean_thrust_n.is_finite());
     assert!(
         out.notes.iter().any(|n| n.contains("knee: 3 missing")),
@@ -275,7 +275,7 @@ fn degenerate_input_is_a_message_or_an_invalid_result() {
     for f in 10..60 {
         input.kinematics.points[f][Landmark::Ankle.index()] = [f64::NAN, f64::NAN];
     }
-    let out = solve(&input).unwrap();
+    let out = solve_chain(&input).unwrap();
     assert!(
         out.kicks_excluded
             .iter()
@@ -292,7 +292,7 @@ fn degenerate_input_is_a_message_or_an_invalid_result() {
     for f in (0..input.kinematics.frames()).filter(|f| f % 15 != 0) {
         input.kinematics.points[f][Landmark::Ankle.index()] = [f64::NAN, f64::NAN];
     }
-    let e = solve(&input).unwrap_err().to_string();
+    let e = solve_chain(&input).unwrap_err().to_string();
     assert!(e.contains("ankle"), "{e}");
 
     // Every point NaN.
@@ -300,12 +300,12 @@ fn degenerate_input_is_a_message_or_an_invalid_result() {
     for p in &mut input.kinematics.points {
         *p = [[f64::NAN; 2]; N_POINTS];
     }
-    assert!(solve(&input).is_err());
+    assert!(solve_chain(&input).is_err());
 
     // Zero velocity: forces computed, result invalid, a note says why.
     let mut input = synthetic_solve_input(4);
     input.velocity = VelocityInput::Constant(0.0);
-    let out = solve(&input).unwrap();
+    let out = solve_chain(&input).unwrap();
     assert_eq!(out.quality.verdict, Verdict::Invalid);
     assert!(out.strouhal.is_none());
     assert!(
@@ -321,7 +321,7 @@ fn degenerate_input_is_a_message_or_an_invalid_result() {
     input.kinematics.points.truncate(keep);
     input.kinematics.confidence.truncate(keep);
     input.kinematics.manual.truncate(keep);
-    let out = solve(&input).unwrap();
+    let out = solve_chain(&input).unwrap();
     assert_eq!(out.quality.verdict, Verdict::Invalid);
     assert!(
         out.quality.reasons.iter().any(|n| n.contains("kick")),
@@ -334,13 +334,13 @@ fn degenerate_input_is_a_message_or_an_invalid_result() {
     let mut input = synthetic_solve_input(4);
     input.kinematics.t_s.truncate(5);
     input.kinematics.points.truncate(5);
-    assert!(solve(&input).is_err());
+    assert!(solve_chain(&input).is_err());
     let mut input = synthetic_solve_input(2);
     input.velocity = VelocityInput::Constant(f64::NAN);
-    assert!(solve(&input).is_err());
+    assert!(solve_chain(&input).is_err());
     let mut input = synthetic_solve_input(2);
     input.height_m = 0.0;
-    assert!(solve(&input).is_err());
+    assert!(solve_chain(&input).is_err());
 
     // A velocity series that does not cover the frames.
     let mut input = synthetic_solve_input(4);
@@ -348,7 +348,7 @@ fn degenerate_input_is_a_message_or_an_invalid_result() {
         t_s: vec![0.0, 0.5],
         v_m_s: vec![1.0, 1.0],
     };
-    let e = solve(&input).unwrap_err().to_string();
+    let e = solve_chain(&input).unwrap_err().to_string();
     assert!(e.contains("covers"), "{e}");
 }
 

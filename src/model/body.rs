@@ -4,7 +4,7 @@
 //! by height, and the body split into strips per segment (§4.4, eq. 4.12).
 
 use super::lighthill::Segment;
-use crate::sim::swimmer::SegmentLengths;
+use crate::body::SegmentLengths;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -462,7 +462,7 @@ mod tests {
         let run = |body: BodyModel| {
             let mut input = crate::bench::synthetic_solve_input_for(10, Technique::T1);
             input.body = body;
-            let out = crate::model::solve::solve(&input).unwrap();
+            let out = crate::model::chain::solve_chain(&input).unwrap();
             let wm = out.muscles.as_ref().map_or(f64::NAN, |m| m.muscle_work_j);
             (
                 out.lighthill.mean_thrust_n,

@@ -5,8 +5,7 @@
 //! parametric length). The UI draws and clicks; this holds the truth.
 
 use super::kinematics::{KinematicsError, LOW_CONFIDENCE, N_POINTS, PointSeries, Units, median};
-use crate::sim::swimmer::Landmark;
-use std::path::Path;
+use crate::body::Landmark;
 
 /// One change, for undo.
 #[derive(Debug, Clone, PartialEq)]
@@ -279,15 +278,6 @@ impl Digitisation {
         s
     }
 
-    pub fn save_csv(&self, path: &Path) -> Result<(), KinematicsError> {
-        crate::run::files::write_atomic(path, self.to_csv().as_bytes()).map_err(|e| {
-            KinematicsError::Io {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            }
-        })
-    }
-
     pub fn parse_csv(text: &str) -> Result<Self, KinematicsError> {
         let series = PointSeries::parse_csv(text)?;
         let mut heights: Vec<f64> = text
@@ -299,14 +289,6 @@ impl Digitisation {
         let mut d = Self::from_series(series);
         d.height_m = median(&mut heights);
         Ok(d)
-    }
-
-    pub fn load_csv(path: &Path) -> Result<Self, KinematicsError> {
-        let text = std::fs::read_to_string(path).map_err(|e| KinematicsError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        Self::parse_csv(&text)
     }
 }
 

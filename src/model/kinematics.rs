@@ -13,7 +13,7 @@
 
 use crate::analysis::filter::lowpass_filtfilt;
 use crate::analysis::stats::peaks_and_troughs;
-use crate::sim::swimmer::{
+use crate::body::{
     Joint, JointAngles, Landmark, SegmentAngles, SegmentLengths, joint_angles_from_segments,
     segment_angles,
 };

@@ -1,9 +1,11 @@
-//! Models: kinematics from points, the body's depth profile, Lighthill
-//! elongated-body thrust, the solver chain, the digitiser's data, muscle
-//! recruitment, the musculoskeletal model and its residual reduction, solving saved runs and the
-//! background solver queue.
+//! Models as pure stages (no run-folder I/O): kinematics from points, the
+//! body's depth profile, Lighthill elongated-body thrust, the solver chain,
+//! the digitiser's data, muscle recruitment, the musculoskeletal model and
+//! its residual reduction. Solving saved runs and the background solver
+//! queue are `crate::solve_run`'s.
 
 pub mod body;
+pub mod chain;
 pub mod digitise;
 pub mod kinematics;
 pub mod lighthill;

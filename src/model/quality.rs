@@ -3,10 +3,10 @@
 //! result can be trusted, and why those limits. Muscle checks decide the
 //! muscle figures; the others decide everything.
 
+use super::chain::SolveOutput;
 use super::kinematics::{BRIDGED_CONFIDENCE, LOW_CONFIDENCE};
 use super::results::{Check, Quality, Verdict};
-use super::solve::SolveOutput;
-use crate::sim::swimmer::Landmark;
+use crate::body::Landmark;
 
 /// Standard gravity, m/s² (body weight = m g).
 const G_M_S2: f64 = 9.80665;
@@ -442,7 +442,8 @@ mod tests {
     #[test]
     fn every_check_is_documented() {
         let doc = include_str!("../../docs/quality.md");
-        let out = crate::model::solve::solve(&crate::bench::synthetic_solve_input(3)).unwrap();
+        let out =
+            crate::model::chain::solve_chain(&crate::bench::synthetic_solve_input(3)).unwrap();
         for c in &out.quality.checks {
             assert!(
                 doc.contains(&format!("| `{}` |", c.name)),

@@ -34,7 +34,7 @@
 //! with its plausibility (`trim_capacity_nm`). RRA's other step, moving the
 //! torso's mass centre, has no purchase in water (docs/validation.md).
 
-use crate::sim::swimmer::{Landmark, Pose};
+use crate::body::{Landmark, Pose};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the reduction.

@@ -29,7 +29,7 @@ impl DigitiserState {
     pub fn start(&mut self, dir: PathBuf, frame_t: &[f64]) {
         let path = dir.join(FILE);
         let (dig, msg) = if path.exists() {
-            match Digitisation::load_csv(&path) {
+            match crate::solve_run::digitised::read_digitisation(&path) {
                 Ok(d) => (d, format!("opened {}", path.display())),
                 Err(e) => (
                     Digitisation::new(frame_t),
@@ -74,10 +74,12 @@ impl DigitiserState {
             return;
         };
         let p = dir.join(FILE);
-        self.message = Some(match d.save_csv(&p) {
-            Ok(()) => format!("saved {}", p.display()),
-            Err(e) => format!("not saved: {e}"),
-        });
+        self.message = Some(
+            match crate::solve_run::digitised::write_digitisation(&p, d) {
+                Ok(()) => format!("saved {}", p.display()),
+                Err(e) => format!("not saved: {e}"),
+            },
+        );
     }
 }
 
