@@ -170,7 +170,7 @@ pub fn run_case(exe: &Path, session: &Path, case: &Case) -> Result<CaseResult, S
         r.reason = e;
         return Ok(r);
     }
-    let res = crate::model::results::Results::read(&run_dir).map_err(|e| e.to_string())?;
+    let res = crate::run::results::Results::read(&run_dir).map_err(|e| e.to_string())?;
     r.verdict = res.verdict().as_str().into();
     r.thrust_verdict = res.quality.thrust_verdict.as_str().into();
     // Truth: the swimmer's kick, and its mean speed over the solved span
@@ -196,7 +196,7 @@ pub fn run_case(exe: &Path, session: &Path, case: &Case) -> Result<CaseResult, S
         .quality
         .checks
         .iter()
-        .filter(|c| c.outcome != crate::model::results::Verdict::Valid)
+        .filter(|c| c.outcome != crate::run::results::Verdict::Valid)
         .map(|c| {
             if c.muscles {
                 format!("muscles: {}", c.message)

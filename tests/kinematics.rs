@@ -165,7 +165,7 @@ fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
     let out = solve_chain(&input).unwrap();
     assert_eq!(
         out.quality.thrust_verdict,
-        poolside::model::results::Verdict::Valid,
+        poolside::run::results::Verdict::Valid,
         "{:?}",
         out.quality.reasons
     );

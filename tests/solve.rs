@@ -8,7 +8,7 @@ mod common;
 use poolside::bench::synthetic_solve_input;
 use poolside::model::chain::{VelocityInput, solve_chain};
 use poolside::model::kinematics::{N_POINTS, PointSeries, Units};
-use poolside::model::results::Verdict;
+use poolside::run::results::Verdict;
 use poolside::sim::swimmer::Landmark;
 use std::f64::consts::PI;
 
@@ -87,8 +87,8 @@ impl Wave {
 /// and drop frames, so they take turns.
 static RECORDING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-fn results(dir: &std::path::Path) -> poolside::model::results::Results {
-    poolside::model::results::Results::read(dir).unwrap()
+fn results(dir: &std::path::Path) -> poolside::run::results::Results {
+    poolside::run::results::Results::read(dir).unwrap()
 }
 
 #[test]
@@ -453,8 +453,8 @@ fn absurd_inputs_are_refused_or_make_the_result_invalid() {
         r.quality.reasons
     );
     assert_eq!(
-        r.show(poolside::model::results::Figure::MeanThrust).text,
-        poolside::model::results::NOT_SHOWN
+        r.show(poolside::run::results::Figure::MeanThrust).text,
+        poolside::run::results::NOT_SHOWN
     );
 }
 
@@ -504,8 +504,8 @@ fn solve_a_recorded_run_with_blur() {
     assert_eq!(residual.outcome, Verdict::Invalid, "{residual:?}");
     assert_eq!(r.verdict(), Verdict::Invalid);
     assert_eq!(
-        r.show(poolside::model::results::Figure::MuscleWork).text,
-        poolside::model::results::NOT_SHOWN
+        r.show(poolside::run::results::Figure::MuscleWork).text,
+        poolside::run::results::NOT_SHOWN
     );
     assert!(r.extra["tracking"]["mean_confidence"].as_f64().unwrap() > 0.8);
 }
@@ -555,8 +555,8 @@ fn a_recorded_forward_swimmer_is_consistent() {
     }
     assert_eq!(r.verdict(), Verdict::Valid, "{:?}", r.quality.reasons);
     assert_ne!(
-        r.show(poolside::model::results::Figure::MuscleWork).text,
-        poolside::model::results::NOT_SHOWN
+        r.show(poolside::run::results::Figure::MuscleWork).text,
+        poolside::run::results::NOT_SHOWN
     );
 }
 

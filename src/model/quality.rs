@@ -1,12 +1,303 @@
-//! The checks behind a solve's verdict (see [`super::results::Quality`]):
+//! The checks behind a solve's verdict ([`Quality`], kept in results.json):
 //! each compares one figure of the solve with limits that say when the
 //! result can be trusted, and why those limits. Muscle checks decide the
 //! muscle figures; the others decide everything.
 
 use super::chain::SolveOutput;
 use super::kinematics::{BRIDGED_CONFIDENCE, LOW_CONFIDENCE};
-use super::results::{Check, Quality, Verdict};
 use crate::body::Landmark;
+use serde::{Deserialize, Serialize};
+
+/// How far a result can be trusted. Ordered: a worse verdict compares greater.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Verdict {
+    Valid,
+    Questionable,
+    Invalid,
+}
+
+impl Verdict {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Valid => "valid",
+            Verdict::Questionable => "questionable",
+            Verdict::Invalid => "invalid",
+        }
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// One check behind a verdict: the figure, the limits it was held to, the
+/// outcome and why those limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Check {
+    /// Stable key, e.g. `root_residual_force`.
+    pub name: String,
+    /// What the figure is, in words.
+    pub description: String,
+    pub figure: Option<f64>,
+    pub unit: String,
+    /// The figure is valid inside this range (null: unbounded side).
+    pub valid_range: [Option<f64>; 2],
+    /// Outside `valid_range` but inside this one: questionable; outside
+    /// both: invalid. Equal to `valid_range` where there is no middle.
+    pub questionable_range: [Option<f64>; 2],
+    /// Outcome when the figure could not be computed.
+    pub if_missing: Verdict,
+    pub outcome: Verdict,
+    /// Why these limits (sources, reasoning).
+    pub why: String,
+    /// Plain words for people when the check did not pass.
+    pub message: String,
+    /// Decides only the muscle figures (W_M, η_P, activity, C_S).
+    pub muscles: bool,
+}
+
+impl Default for Check {
+    fn default() -> Self {
+        Self {
+            name: String::new(),
+            description: String::new(),
+            figure: None,
+            unit: String::new(),
+            valid_range: [None, None],
+            questionable_range: [None, None],
+            if_missing: Verdict::Questionable,
+            outcome: Verdict::Questionable,
+            why: String::new(),
+            message: String::new(),
+            muscles: false,
+        }
+    }
+}
+
+fn inside(x: f64, r: [Option<f64>; 2]) -> bool {
+    r[0].is_none_or(|lo| x >= lo) && r[1].is_none_or(|hi| x <= hi)
+}
+
+fn fmt_range(r: [Option<f64>; 2], unit: &str) -> String {
+    let u = if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    };
+    match r {
+        [Some(a), Some(b)] => format!("{}–{}{u}", g(a), g(b)),
+        [Some(a), None] => format!("≥ {}{u}", g(a)),
+        [None, Some(b)] => format!("≤ {}{u}", g(b)),
+        [None, None] => "any".into(),
+    }
+}
+
+/// A compact number for messages (4 significant digits).
+fn g(x: f64) -> String {
+    if x == 0.0 {
+        "0".into()
+    } else if (1e-3..1e5).contains(&x.abs()) {
+        let d = (3 - x.abs().log10().floor() as i32).clamp(0, 6) as usize;
+        let s = format!("{x:.d$}");
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    } else {
+        format!("{x:.3e}")
+    }
+}
+
+impl Check {
+    /// A check with its outcome decided from the figure. (Each argument is
+    /// one documented field of the check, so a builder would add nothing.)
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        name: &str,
+        description: &str,
+        figure: Option<f64>,
+        unit: &str,
+        valid_range: [Option<f64>; 2],
+        questionable_range: [Option<f64>; 2],
+        if_missing: Verdict,
+        why: &str,
+    ) -> Self {
+        let figure = figure.filter(|x| !x.is_nan());
+        let outcome = match figure {
+            None => if_missing,
+            Some(x) if inside(x, valid_range) => Verdict::Valid,
+            Some(x) if inside(x, questionable_range) => Verdict::Questionable,
+            Some(_) => Verdict::Invalid,
+        };
+        let message = match (outcome, figure) {
+            (Verdict::Valid, _) => String::new(),
+            (_, None) => format!("{description}: could not be computed"),
+            (_, Some(x)) => format!(
+                "{description} {}{} (valid {})",
+                g(x),
+                if unit.is_empty() {
+                    String::new()
+                } else {
+                    format!(" {unit}")
+                },
+                fmt_range(valid_range, unit)
+            ),
+        };
+        Self {
+            name: name.into(),
+            description: description.into(),
+            figure: figure.map(|x| {
+                if x.is_finite() {
+                    x
+                } else {
+                    f64::MAX.copysign(x)
+                }
+            }),
+            unit: unit.into(),
+            valid_range,
+            questionable_range,
+            if_missing,
+            outcome,
+            why: why.into(),
+            message,
+            muscles: false,
+        }
+    }
+
+    /// A yes/no check: `ok` passes, otherwise `fail` with `message`.
+    pub fn flag(
+        name: &str,
+        description: &str,
+        ok: bool,
+        fail: Verdict,
+        message: &str,
+        why: &str,
+    ) -> Self {
+        Self {
+            name: name.into(),
+            description: description.into(),
+            figure: Some(if ok { 1.0 } else { 0.0 }),
+            unit: String::new(),
+            valid_range: [Some(1.0), Some(1.0)],
+            questionable_range: if fail == Verdict::Questionable {
+                [Some(0.0), Some(1.0)]
+            } else {
+                [Some(1.0), Some(1.0)]
+            },
+            if_missing: fail,
+            outcome: if ok { Verdict::Valid } else { fail },
+            why: why.into(),
+            message: if ok { String::new() } else { message.into() },
+            muscles: false,
+        }
+    }
+
+    /// The limits as text, for tables.
+    pub fn limits_text(&self) -> String {
+        let v = fmt_range(self.valid_range, &self.unit);
+        if self.questionable_range == self.valid_range {
+            format!("valid {v}")
+        } else {
+            format!(
+                "valid {v}; questionable {}",
+                fmt_range(self.questionable_range, &self.unit)
+            )
+        }
+    }
+}
+
+/// The verdict and the checks behind it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Quality {
+    /// The worst outcome of all checks.
+    pub verdict: Verdict,
+    /// The worst outcome of the checks that are not about muscles: it
+    /// decides thrust, W_O, St, frequency and amplitude.
+    pub thrust_verdict: Verdict,
+    pub checks: Vec<Check>,
+    /// The messages of the checks that did not pass, worst first.
+    pub reasons: Vec<String>,
+}
+
+impl Default for Quality {
+    /// A record without checks (an older poolside wrote it) is not trusted
+    /// blindly.
+    fn default() -> Self {
+        Self {
+            verdict: Verdict::Questionable,
+            thrust_verdict: Verdict::Questionable,
+            checks: Vec::new(),
+            reasons: vec!["no quality checks in this results file (written by an older poolside): solve the run again".into()],
+        }
+    }
+}
+
+impl Quality {
+    pub fn from_checks(checks: Vec<Check>) -> Self {
+        let verdict = checks
+            .iter()
+            .map(|c| c.outcome)
+            .max()
+            .unwrap_or(Verdict::Valid);
+        let thrust_verdict = checks
+            .iter()
+            .filter(|c| !c.muscles)
+            .map(|c| c.outcome)
+            .max()
+            .unwrap_or(Verdict::Valid);
+        let mut failed: Vec<&Check> = checks
+            .iter()
+            .filter(|c| c.outcome != Verdict::Valid)
+            .collect();
+        failed.sort_by_key(|c| std::cmp::Reverse(c.outcome));
+        let reasons = failed.iter().map(|c| c.message.clone()).collect();
+        Self {
+            verdict,
+            thrust_verdict,
+            checks,
+            reasons,
+        }
+    }
+
+    /// The first reason, for one-line displays.
+    pub fn reason(&self) -> &str {
+        self.reasons.first().map_or("", String::as_str)
+    }
+
+    /// The verdict that decides a figure: all checks for a muscle figure,
+    /// the others (`thrust_verdict`) for the rest.
+    pub fn verdict_for(&self, muscle_figure: bool) -> Verdict {
+        if muscle_figure {
+            self.verdict
+        } else {
+            self.thrust_verdict
+        }
+    }
+
+    /// The first reason that bears on a figure (muscle or not).
+    pub fn reason_for(&self, muscle_figure: bool) -> String {
+        let mut failed: Vec<&Check> = self
+            .checks
+            .iter()
+            .filter(|c| c.outcome != Verdict::Valid && (muscle_figure || !c.muscles))
+            .collect();
+        failed.sort_by_key(|c| std::cmp::Reverse(c.outcome));
+        failed
+            .first()
+            .map(|c| c.message.clone())
+            .unwrap_or_else(|| self.reason().to_string())
+    }
+
+    pub fn check(&self, name: &str) -> Option<&Check> {
+        self.checks.iter().find(|c| c.name == name)
+    }
+}
 
 /// Standard gravity, m/s² (body weight = m g).
 const G_M_S2: f64 = 9.80665;
@@ -437,6 +728,22 @@ pub fn assess(out: &SolveOutput) -> Quality {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn numbers_in_messages_never_panic() {
+        for (x, want) in [
+            (0.0, "0"),
+            (-0.0, "0"),
+            (0.05, "0.05"),
+            (1234.5, "1234"),
+            (1e308, "1.000e308"),
+            (f64::INFINITY, "inf"),
+            (5e-324, "4.941e-324"),
+        ] {
+            assert_eq!(g(x), want);
+        }
+        assert_eq!(g(f64::NAN), "NaN");
+    }
 
     /// The documented table of checks is the one in the code.
     #[test]

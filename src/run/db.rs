@@ -3,7 +3,7 @@
 //! truth; the database can always be rebuilt from them.
 
 use super::store::{RUN_FILE, RunMeta, RunStatus, run_order_key};
-use crate::model::results::{Results, Verdict};
+use crate::run::results::{Results, Verdict};
 use rusqlite::{Connection, ErrorCode, params};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -48,7 +48,7 @@ impl ResultRow {
         folder: &Path,
         r: &Results,
     ) -> Self {
-        use crate::model::results::Figure as F;
+        use crate::run::results::Figure as F;
         Self {
             session: session.into(),
             run_id: run_id.into(),
@@ -365,7 +365,7 @@ impl Database {
                     continue;
                 }
                 runs += 1;
-                let labelled = dirs(&run.join(crate::model::run_solve::LABELLED_DIR));
+                let labelled = dirs(&run.join(crate::run::results::LABELLED_DIR));
                 let mut outs = vec![(String::new(), run.clone())];
                 outs.extend(labelled.into_iter().map(|d| {
                     let l = d
@@ -381,7 +381,7 @@ impl Database {
                     let mut row =
                         ResultRow::from_results(&meta.session, &meta.run_id, &label, &dir, &r);
                     // When it was solved, as near as the folder tells.
-                    if let Ok(t) = std::fs::metadata(dir.join(crate::model::results::RESULTS_FILE))
+                    if let Ok(t) = std::fs::metadata(dir.join(crate::run::results::RESULTS_FILE))
                         .and_then(|m| m.modified())
                     {
                         row.solved_wall = chrono::DateTime::<chrono::Local>::from(t).to_rfc3339();
@@ -415,9 +415,7 @@ impl Database {
         let root = self.path.parent().unwrap_or(Path::new("/"));
         let mut layout = root.join(session).join(run_id);
         if !label.is_empty() {
-            layout = layout
-                .join(crate::model::run_solve::LABELLED_DIR)
-                .join(label);
+            layout = layout.join(crate::run::results::LABELLED_DIR).join(label);
         }
         let here = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
         let pick = if layout.exists() || !here.exists() {
@@ -627,7 +625,7 @@ mod tests {
         assert_eq!(rows[0].mean_velocity_m_s, Some(1.9));
         let v = Results {
             mean_thrust_n: Some(99.1),
-            quality: crate::model::results::Quality::from_checks(Vec::new()),
+            quality: crate::run::results::Quality::from_checks(Vec::new()),
             ..Default::default()
         };
         let r = ResultRow::from_results("2026-12-14_x", "r1", "", &d.join("r1"), &v);
@@ -852,11 +850,11 @@ mod tests {
         std::fs::write(broken.join(RUN_FILE), "{ not json").unwrap();
         let solved = Results {
             mean_thrust_n: Some(42.0),
-            quality: crate::model::results::Quality::from_checks(Vec::new()),
+            quality: crate::run::results::Quality::from_checks(Vec::new()),
             ..Default::default()
         };
         std::fs::write(
-            run2.join(crate::model::results::RESULTS_FILE),
+            run2.join(crate::run::results::RESULTS_FILE),
             solved.to_json_pretty(),
         )
         .unwrap();

@@ -1,4 +1,5 @@
-//! Runs: the state machine, folders and files, calibration, the database.
+//! Runs: the state machine, folders and files, calibration, the database,
+//! the typed results record.
 
 pub mod calibration;
 pub mod controller;
@@ -6,6 +7,7 @@ pub mod db;
 pub mod disk;
 pub mod files;
 pub mod imu;
+pub mod results;
 pub mod signals;
 pub mod state;
 pub mod store;

@@ -21,15 +21,15 @@ use crate::model::chain::{
     Smoothing, SolveError, SolveOutput, SolveSettings, solve_chain, summary,
 };
 use crate::model::recruitment::{Criterion, RecruitmentSettings};
-use crate::model::results::{RESULTS_FILE, Results};
+use crate::run::results::{LABELLED_DIR, RESULTS_FILE, Results};
+// moved: issue 14 re-export
 use crate::run::db::{DB_FILE, Database, ResultRow};
+pub use crate::run::results::results_dir;
 use queue::{Job, JobContext, JobOutcome};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-/// Labelled results live in `RUN_DIR/results/<label>/`.
-pub const LABELLED_DIR: &str = "results";
 /// The settings a solve ran with, beside its results.json.
 pub const SETTINGS_FILE: &str = "solve_settings.json";
 
@@ -133,29 +133,6 @@ impl RunSolveSettings {
             },
             ..Default::default()
         })
-    }
-}
-
-/// Where a solve with `label` writes: the run folder, or its labelled
-/// sub-folder. Labels that could leave the run folder are refused.
-pub fn results_dir(run_dir: &Path, label: Option<&str>) -> Result<PathBuf, String> {
-    match label {
-        None => Ok(run_dir.to_path_buf()),
-        Some(l) => {
-            let ok = !l.is_empty()
-                && l.len() <= 64
-                && l != "."
-                && l != ".."
-                && l.chars()
-                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
-            if ok {
-                Ok(run_dir.join(LABELLED_DIR).join(l))
-            } else {
-                Err(format!(
-                    "label '{l}': use up to 64 letters, digits, '-', '_' or '.'"
-                ))
-            }
-        }
     }
 }
 
@@ -296,7 +273,7 @@ fn record_in_database(
         &meta.run_id,
         label.unwrap_or(""),
         out_dir,
-        &output.results(),
+        &Results::from_solve(output),
     );
     Database::open(&db_path)?.record_result(&row)
 }

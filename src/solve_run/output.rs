@@ -2,7 +2,7 @@
 
 use crate::body::Joint;
 use crate::model::chain::SolveOutput;
-use crate::model::results::RESULTS_FILE;
+use crate::run::results::Results;
 use std::path::{Path, PathBuf};
 
 /// Muscle-step series per sample (see [`muscle_series_csv`]).
@@ -24,12 +24,7 @@ pub fn write_outputs(dir: &Path, out: &SolveOutput) -> Result<Vec<PathBuf>, Stri
     // is synced (measured: 0.117 → 0.101 s of writing after a 10 s run).
     let mut put = |name: &str, text: String| -> Result<(), String> {
         let p = dir.join(name);
-        if name == RESULTS_FILE {
-            crate::run::files::write_atomic(&p, text.as_bytes())
-        } else {
-            crate::run::files::write_replace(&p, text.as_bytes())
-        }
-        .map_err(|e| e.to_string())?;
+        crate::run::files::write_replace(&p, text.as_bytes()).map_err(|e| e.to_string())?;
         written.push(p);
         Ok(())
     };
@@ -142,8 +137,12 @@ pub fn write_outputs(dir: &Path, out: &SolveOutput) -> Result<Vec<PathBuf>, Stri
             put(PROBLEMS_FILE, s)?;
         }
     }
-    let json = out.results().to_json_pretty();
-    put(RESULTS_FILE, json)?;
+    drop(put);
+    written.push(
+        Results::from_solve(out)
+            .write(dir)
+            .map_err(|e| e.to_string())?,
+    );
     Ok(written)
 }
 

@@ -26,6 +26,7 @@ use super::body::BodyModel;
 use super::kinematics::{GapReport, JointSeries, Kick, KinematicsError, PointSeries};
 use super::lighthill::{self, LighthillError, LighthillResult, SwimSpeed};
 use crate::body::SegmentLengths;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use thiserror::Error;
 
@@ -245,6 +246,15 @@ pub struct SolveInput {
     pub extra: Vec<(String, Value)>,
 }
 
+/// A kick the data could not support, and why it was left out.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ExcludedKick {
+    pub start_s: f64,
+    pub end_s: f64,
+    pub reason: String,
+}
+
 /// Per-kick figures.
 #[derive(Debug, Clone, PartialEq)]
 pub struct KickResult {
@@ -267,9 +277,9 @@ pub struct KickResult {
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolveOutput {
     /// The checks behind the verdict (set by [`solve`] from the output).
-    pub quality: crate::model::results::Quality,
+    pub quality: crate::model::quality::Quality,
     /// Kicks the data could not support.
-    pub kicks_excluded: Vec<crate::model::results::ExcludedKick>,
+    pub kicks_excluded: Vec<ExcludedKick>,
     /// First and last time of the input, before any stretch was chosen.
     pub input_span_s: [f64; 2],
     pub notes: Vec<String>,
