@@ -6,6 +6,7 @@ pub mod controller;
 pub mod db;
 pub mod disk;
 pub mod files;
+pub mod frame_time;
 pub mod imu;
 pub mod results;
 pub mod signals;

@@ -260,16 +260,12 @@ pub fn read_video_frames(
     Ok(l.rows)
 }
 
-/// Frame times for playback on the DAQ's clock: the driver's stamps less
-/// the LED-measured offset when sync was verified (else as stamped).
+/// Frame times for playback on the DAQ's clock: each exposure's end
+/// ([`super::frame_time::FrameClock`]).
 pub fn video_playback_times(run_dir: &Path, meta: &RunMeta) -> Result<Vec<f64>, StoreError> {
     let frames = read_video_frames(&run_dir.join(crate::recorder::VIDEO_FRAMES_FILE), true)?;
-    let offset_s = if meta.sync.verified {
-        meta.sync.offset_mean_ms.unwrap_or(0.0) * 1e-3
-    } else {
-        0.0
-    };
-    Ok(frames.iter().map(|f| f.2 - offset_s).collect())
+    let clock = super::frame_time::FrameClock::of_run(meta);
+    Ok(frames.iter().map(|f| clock.exposure_end_s(f.2)).collect())
 }
 
 /// What `poolside inspect` and the LED check report about sync.

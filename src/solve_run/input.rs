@@ -4,6 +4,7 @@
 
 use crate::model::body::BodyModel;
 use crate::model::chain::{SolveError, SolveInput, SolveSettings, VelocityInput};
+use crate::run::frame_time::{FrameClock, OffsetSource};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
@@ -20,7 +21,7 @@ pub struct RunOverrides {
 
 /// Builds the solver input from a saved run: the video tracked frame by
 /// frame (`video.avi`, times from `video_frames.csv` moved to mid-exposure
-/// on the DAQ clock by the LED sync offset, or the latency calibration), the
+/// on the DAQ clock by `run::frame_time`), the
 /// velocity from `signals.csv`, height and mass from the overrides or the
 /// simulation config in `run.json`.
 pub fn input_from_run(dir: &Path, o: &RunOverrides) -> Result<SolveInput, SolveError> {
@@ -94,17 +95,23 @@ pub fn input_from_run_with(
         return Err(err("the video's frame rate is unknown".into()));
     }
     let mut notes = Vec::new();
-    let offset_s = if meta.sync.verified {
-        meta.sync.offset_mean_ms.unwrap_or(0.0) * 1e-3
-    } else {
-        let l = video.latency_calibration_ms.unwrap_or(0.0) * 1e-3;
-        notes.push(format!(
+    let clock = FrameClock::of_run(&meta);
+    match clock.source {
+        OffsetSource::Led => {}
+        OffsetSource::LatencyCalibration => notes.push(format!(
             "video sync not verified ({}): frame times corrected by the latency calibration only ({:.1} ms)",
             meta.sync.reason,
-            l * 1e3
-        ));
-        l
-    };
+            clock.offset_s * 1e3
+        )),
+        OffsetSource::TakenOutWhenStamped {
+            latency_calibration_s,
+        } => notes.push(format!(
+            "video sync not verified ({}): frame times as stamped (the camera's latency calibration, {:.1} ms, was taken out when they were stamped)",
+            meta.sync.reason,
+            latency_calibration_s * 1e3
+        )),
+    }
+    let offset_s = clock.offset_s;
     let video_path = dir.join(&video_file);
     let reader = AviReader::open(&video_path).map_err(|e| err(e.to_string()))?;
     let (in_file, listed) = (reader.frame_count() as u64, frame_rows.len() as u64);
@@ -145,7 +152,7 @@ pub fn input_from_run_with(
     let mut todo: Vec<(usize, f64)> = Vec::new();
     for row in frame_rows.iter().filter(|r| r.0 < in_file) {
         let i = row.0;
-        let t = row.2 - offset_s - 0.5 / fps;
+        let t = clock.mid_exposure_s(row.2, fps);
         if t < v0 || t > v1 || todo.last().is_some_and(|&(_, p)| t <= p) {
             continue;
         }

@@ -172,7 +172,8 @@ pub struct RunData {
     pub dir: PathBuf,
     pub meta: RunMeta,
     pub sig: Signals,
-    /// Video frame times on the session clock, corrected by the LED offset.
+    /// Video frame times on the session clock (exposure ends, see
+    /// `run::frame_time`).
     pub frame_t: Vec<f64>,
     /// The offset applied (video stamps − DAQ), seconds.
     pub sync_offset_s: f64,
@@ -281,17 +282,17 @@ pub fn load_run(dir: &Path) -> Result<RunData, String> {
         crate::run::controller::OpenState::Complete => None,
     };
     let sig = Signals::read(&dir.join(SIGNALS_FILE)).map_err(|e| e.to_string())?;
-    let sync_offset_s = if meta.sync.verified {
-        meta.sync.offset_mean_ms.unwrap_or(0.0) * 1e-3
-    } else {
-        0.0
-    };
+    let clock = crate::run::frame_time::FrameClock::of_run(&meta);
+    let sync_offset_s = clock.offset_s;
     // Frame i is row i: a recovered list with damaged rows plays up to the
     // first of them (the solver maps the rest by their frame numbers).
     let (video, frame_t) = match read_frame_list(&dir.join(VIDEO_FRAMES_FILE)) {
         Ok(l) if dir.join(VIDEO_FILE).exists() => (
             Some(dir.join(VIDEO_FILE)),
-            l.in_order().iter().map(|r| r.2 - sync_offset_s).collect(),
+            l.in_order()
+                .iter()
+                .map(|r| clock.exposure_end_s(r.2))
+                .collect(),
         ),
         _ => (None, Vec::new()),
     };
