@@ -408,7 +408,8 @@ pub fn solve_chain(input: &SolveInput) -> Result<SolveOutput, SolveError> {
         speed: speed.clone(),
         ..Default::default()
     };
-    let result = lighthill::solve(&motion, &body.depth_m, &body.segments, &settings)?;
+    let result =
+        lighthill::elongated_body_forces(&motion, &body.depth_m, &body.segments, &settings)?;
     for c in &result.caveats {
         notes.push(match c {
             Caveat::NoForwardSpeed { mean_speed_m_s } => format!(
@@ -474,7 +475,7 @@ pub fn solve_chain(input: &SolveInput) -> Result<SolveOutput, SolveError> {
             let (m, _) = moved
                 .restrip(&body.depth_m_at_joints(&body.joint_a_m), &body.a_m)
                 .map_err(|e| e.to_string())?;
-            lighthill::solve(&m, &body.depth_m, &body.segments, &settings)
+            lighthill::elongated_body_forces(&m, &body.depth_m, &body.segments, &settings)
                 .map_err(|e| e.to_string())
         };
         match run_muscles(
