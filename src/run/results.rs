@@ -512,25 +512,12 @@ pub fn results_dir(run_dir: &Path, label: Option<&str>) -> Result<PathBuf, Strin
 impl Quality {
     /// The verdict that decides a figure.
     pub fn verdict_of(&self, f: Figure) -> Verdict {
-        if f.is_muscle() {
-            self.verdict
-        } else {
-            self.thrust_verdict
-        }
+        self.verdict_for(f.is_muscle())
     }
 
     /// The first reason that bears on a figure.
     pub fn reason_of(&self, f: Figure) -> String {
-        let mut failed: Vec<&Check> = self
-            .checks
-            .iter()
-            .filter(|c| c.outcome != Verdict::Valid && (f.is_muscle() || !c.muscles))
-            .collect();
-        failed.sort_by_key(|c| std::cmp::Reverse(c.outcome));
-        failed
-            .first()
-            .map(|c| c.message.clone())
-            .unwrap_or_else(|| self.reason().to_string())
+        self.reason_for(f.is_muscle())
     }
 }
 

@@ -12,15 +12,18 @@
 //! writing the outputs is `crate::solve_run`'s work.
 //!
 //! Files: this one the chain's input, settings and output; `stages.rs` the
-//! chain itself; `muscles.rs` its musculoskeletal step; `record.rs` the
-//! output's figures and summary.
+//! chain in order; `points.rs` its first stage (input checks, gaps,
+//! stretches, metres); `muscles.rs` its musculoskeletal step; `record.rs`
+//! the output's thrust shares and summary.
 
 mod muscles;
+mod points;
 mod record;
 mod stages;
 
+pub use points::MAX_GAP_S;
 pub use record::summary;
-pub use stages::{MAX_GAP_S, solve_chain};
+pub use stages::solve_chain;
 
 use super::body::BodyModel;
 use super::kinematics::{GapReport, JointSeries, Kick, KinematicsError, PointSeries};

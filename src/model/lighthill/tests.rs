@@ -1,4 +1,3 @@
-
 use super::forces::{endpoint_derivative_weights, mean_uniform};
 use super::*;
 
