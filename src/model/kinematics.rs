@@ -236,7 +236,7 @@ pub fn fourier_fit(
             }
         }
     }
-    let c = solve_dense(a, rhs)
+    let c = solve_normal_equations(a, rhs)
         .ok_or_else(|| KinematicsError::Filter("Fourier fit is singular".into()))?;
     Ok(t_s
         .iter()
@@ -244,31 +244,18 @@ pub fn fourier_fit(
         .collect())
 }
 
-/// Gaussian elimination with partial pivoting.
-pub(crate) fn solve_dense(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+/// The normal equations solved by nalgebra's LU with partial pivoting; a
+/// pivot below 1e-12 counts as singular (as the hand-written elimination it
+/// replaces did), so a degenerate fit is refused rather than blown up.
+fn solve_normal_equations(a: Vec<Vec<f64>>, b: Vec<f64>) -> Option<Vec<f64>> {
     let n = b.len();
-    for col in 0..n {
-        let piv = (col..n).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
-        if a[piv][col].abs() < 1e-12 {
-            return None;
-        }
-        a.swap(col, piv);
-        b.swap(col, piv);
-        for r in col + 1..n {
-            let f = a[r][col] / a[col][col];
-            let pivot_row = a[col].clone();
-            for (x, p) in a[r][col..n].iter_mut().zip(&pivot_row[col..n]) {
-                *x -= f * p;
-            }
-            b[r] -= f * b[col];
-        }
+    let lu = nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]).lu();
+    let u = lu.u();
+    if (0..n).any(|i| u[(i, i)].abs() < 1e-12) {
+        return None;
     }
-    let mut x = vec![0.0; n];
-    for r in (0..n).rev() {
-        let s: f64 = (r + 1..n).map(|c| a[r][c] * x[c]).sum();
-        x[r] = (b[r] - s) / a[r][r];
-    }
-    Some(x)
+    lu.solve(&nalgebra::DVector::from_vec(b))
+        .map(|x| x.iter().copied().collect())
 }
 
 /// Mean segment lengths over the frames (thesis §4.2: the digitised
