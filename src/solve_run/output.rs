@@ -137,7 +137,6 @@ pub fn write_outputs(dir: &Path, out: &SolveOutput) -> Result<Vec<PathBuf>, Stri
             put(PROBLEMS_FILE, s)?;
         }
     }
-    drop(put);
     written.push(
         Results::from_solve(out)
             .write(dir)
