@@ -14,7 +14,7 @@ use crate::protocol::daq::{
     Command, DecoderStats, DeviceMessage, FrameDecoder, Ident, MAX_ANALOG, MAX_FRAME, RawFrame,
     status,
 };
-use crossbeam_channel::{Receiver, Sender};
+use crossbeam_channel::Sender;
 use serde::{Deserialize, Serialize};
 use std::io::{ErrorKind, Read, Write};
 use std::path::PathBuf;
@@ -209,9 +209,15 @@ impl DaqReader {
         let thread = std::thread::Builder::new()
             .name("daq-reader".into())
             .spawn(move || {
-                let mut r = ReaderLoop::new(cfg, units, clock, events, ctl_rx);
+                let timing = LinkTiming {
+                    reconnect: cfg.reconnect,
+                    reconnect_interval_s: cfg.reconnect_interval_s,
+                    stall_timeout_s: cfg.stall_timeout_s,
+                    dropout_timeout_s: None,
+                };
+                let mut r = ReaderLoop::new(cfg, units, clock, events);
                 r.connected(&ident);
-                serial_reader::run(&mut r, link)
+                serial_reader::run(&mut r, link, timing, clock, &ctl_rx)
             })
             .map_err(|e| AcqError::Thread(e.to_string()))?;
         Ok(Self {
@@ -365,7 +371,6 @@ struct ReaderLoop {
     units: DaqUnits,
     clock: SessionClock,
     events: Sender<DaqEvent>,
-    control: Receiver<DaqControl>,
     stats: DaqReaderStats,
     fit: ClockFit,
     /// Segment of `fit`, and the segment before a timestamp jump with its
@@ -391,7 +396,6 @@ impl ReaderLoop {
         units: DaqUnits,
         clock: SessionClock,
         events: Sender<DaqEvent>,
-        control: Receiver<DaqControl>,
     ) -> Self {
         let checks = DaqChecker::new(DaqLimits::new(
             f64::from(cfg.rate_hz),
@@ -403,7 +407,6 @@ impl ReaderLoop {
             units,
             clock,
             events,
-            control,
             stats: DaqReaderStats::default(),
             fit: ClockFit::new(),
             fit_segment: 0,
@@ -700,23 +703,6 @@ impl SerialDevice for ReaderLoop {
 
     fn port(link: &mut Link) -> &mut dyn serialport::SerialPort {
         link.port.as_mut()
-    }
-
-    fn timing(&self) -> LinkTiming {
-        LinkTiming {
-            reconnect: self.cfg.reconnect,
-            reconnect_interval_s: self.cfg.reconnect_interval_s,
-            stall_timeout_s: self.cfg.stall_timeout_s,
-            dropout_timeout_s: None,
-        }
-    }
-
-    fn now_s(&self) -> f64 {
-        self.clock.now_s()
-    }
-
-    fn controls(&self) -> &Receiver<DaqControl> {
-        &self.control
     }
 
     fn on_control(&mut self, c: DaqControl, link: &mut Option<Link>) -> Option<DaqReaderStats> {

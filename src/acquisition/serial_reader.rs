@@ -7,6 +7,7 @@
 //! [`SerialDevice`].
 
 use super::AcqError;
+use crate::clock::SessionClock;
 use crossbeam_channel::{Receiver, TryRecvError};
 use serde::{Deserialize, Serialize};
 use std::io::ErrorKind;
@@ -56,9 +57,6 @@ pub(super) trait SerialDevice {
     type Stats;
 
     fn port(link: &mut Self::Link) -> &mut dyn serialport::SerialPort;
-    fn timing(&self) -> LinkTiming;
-    fn now_s(&self) -> f64;
-    fn controls(&self) -> &Receiver<Self::Control>;
     /// Handles one control; `Some(stats)` ends the reader with them.
     fn on_control(
         &mut self,
@@ -85,8 +83,14 @@ pub(super) trait SerialDevice {
     fn outages(&mut self) -> &mut Vec<Outage>;
 }
 
-/// Runs a reader until it is told to stop (or its control channel closes).
-pub(super) fn run<D: SerialDevice>(dev: &mut D, first: D::Link) -> D::Stats {
+/// Runs a reader until it is told to stop (or `controls` closes).
+pub(super) fn run<D: SerialDevice>(
+    dev: &mut D,
+    first: D::Link,
+    timing: LinkTiming,
+    clock: SessionClock,
+    controls: &Receiver<D::Control>,
+) -> D::Stats {
     let mut link = Some(first);
     let mut buf = [0u8; 4096];
     let mut last_bytes = Instant::now();
@@ -94,7 +98,7 @@ pub(super) fn run<D: SerialDevice>(dev: &mut D, first: D::Link) -> D::Stats {
     loop {
         // Controls first, so Stop is never starved by data.
         loop {
-            match dev.controls().try_recv() {
+            match controls.try_recv() {
                 Ok(c) => {
                     if let Some(stats) = dev.on_control(c, &mut link) {
                         return stats;
@@ -104,13 +108,12 @@ pub(super) fn run<D: SerialDevice>(dev: &mut D, first: D::Link) -> D::Stats {
                 Err(TryRecvError::Empty) => break,
             }
         }
-        let timing = dev.timing();
         let Some(l) = link.as_mut() else {
             std::thread::sleep(Duration::from_secs_f64(timing.reconnect_interval_s));
             if timing.reconnect
                 && let Some(new) = dev.reopen()
             {
-                let at_s = dev.now_s();
+                let at_s = clock.now_s();
                 if let Some(o) = dev.outages().last_mut() {
                     o.reconnected_at_s = Some(at_s);
                 }
@@ -124,7 +127,7 @@ pub(super) fn run<D: SerialDevice>(dev: &mut D, first: D::Link) -> D::Stats {
         let lost_reason = match D::port(l).read(&mut buf) {
             Ok(0) => None,
             Ok(n) => {
-                let arrival = dev.now_s();
+                let arrival = clock.now_s();
                 last_bytes = Instant::now();
                 stalled = false;
                 dev.on_bytes(l, &buf[..n], arrival);
@@ -151,7 +154,7 @@ pub(super) fn run<D: SerialDevice>(dev: &mut D, first: D::Link) -> D::Stats {
             && let Some(l) = link.take()
         {
             dev.on_link_lost(l);
-            let at_s = dev.now_s();
+            let at_s = clock.now_s();
             dev.outages().push(Outage {
                 at_s,
                 reason: reason.clone(),

@@ -16,7 +16,7 @@ use crate::protocol::shimmer::{
     HostCommand, HostDecoder, HostEvent, InquiryInfo, KinematicSample, WireFormat, fw_type,
     place_timestamp, sampling_rate_hz, sampling_ticks, sensor_bits, ticks_to_seconds,
 };
-use crossbeam_channel::{Receiver, Sender};
+use crossbeam_channel::Sender;
 use serde::{Deserialize, Serialize};
 use std::io::{ErrorKind, Read, Write};
 use std::path::PathBuf;
@@ -232,9 +232,16 @@ impl ShimmerReader {
         let thread = std::thread::Builder::new()
             .name(format!("imu-{}", cfg.segment))
             .spawn(move || {
-                let mut r = ReaderLoop::new(cfg, clock, events, ctl_rx);
+                let timing = LinkTiming {
+                    reconnect: cfg.reconnect,
+                    reconnect_interval_s: cfg.reconnect_interval_s,
+                    stall_timeout_s: cfg.stall_timeout_s,
+                    // Bluetooth out of range goes quiet rather than failing the read.
+                    dropout_timeout_s: Some(cfg.dropout_timeout_s),
+                };
+                let mut r = ReaderLoop::new(cfg, clock, events);
                 r.connected(&setup);
-                serial_reader::run(&mut r, link)
+                serial_reader::run(&mut r, link, timing, clock, &ctl_rx)
             })
             .map_err(|e| AcqError::Thread(e.to_string()))?;
         Ok(Self {
@@ -534,7 +541,6 @@ struct ReaderLoop {
     cfg: ShimmerReaderConfig,
     clock: SessionClock,
     events: Sender<ImuEvent>,
-    control: Receiver<ImuControl>,
     stats: ImuReaderStats,
     fit: ClockFit,
     held: Option<Held>,
@@ -552,12 +558,7 @@ struct ReaderLoop {
 }
 
 impl ReaderLoop {
-    fn new(
-        cfg: ShimmerReaderConfig,
-        clock: SessionClock,
-        events: Sender<ImuEvent>,
-        control: Receiver<ImuControl>,
-    ) -> Self {
+    fn new(cfg: ShimmerReaderConfig, clock: SessionClock, events: Sender<ImuEvent>) -> Self {
         let stats = ImuReaderStats {
             segment: Some(cfg.segment),
             port: cfg.port.display().to_string(),
@@ -572,7 +573,6 @@ impl ReaderLoop {
             cfg,
             clock,
             events,
-            control,
             stats,
             fit: ClockFit::new(),
             held: None,
@@ -828,24 +828,6 @@ impl SerialDevice for ReaderLoop {
 
     fn port(link: &mut Link) -> &mut dyn serialport::SerialPort {
         link.port.as_mut()
-    }
-
-    fn timing(&self) -> LinkTiming {
-        LinkTiming {
-            reconnect: self.cfg.reconnect,
-            reconnect_interval_s: self.cfg.reconnect_interval_s,
-            stall_timeout_s: self.cfg.stall_timeout_s,
-            // Bluetooth out of range goes quiet rather than failing the read.
-            dropout_timeout_s: Some(self.cfg.dropout_timeout_s),
-        }
-    }
-
-    fn now_s(&self) -> f64 {
-        self.clock.now_s()
-    }
-
-    fn controls(&self) -> &Receiver<ImuControl> {
-        &self.control
     }
 
     fn on_control(&mut self, c: ImuControl, link: &mut Option<Link>) -> Option<ImuReaderStats> {
