@@ -3,6 +3,7 @@
 //! line, force blocks and LED driven by the virtual swimmer and a small
 //! physical world (hung weights, tow force) that tests and the CLI control.
 
+use super::faults::{Cable, corrupt_bytes, write_queued};
 use super::pty::SimPort;
 use super::rng::Rng;
 use super::swimmer::{SwimmerParams, VirtualSwimmer};
@@ -10,7 +11,7 @@ use crate::protocol::daq::{ENCODER_COUNTS_PER_REV, FrameDecoder, MAX_ANALOG, MAX
 use crate::protocol::daq_device::{DeviceCore, Inputs};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -435,27 +436,23 @@ impl Engine {
         let mut decoder = FrameDecoder::new();
         let mut out: Vec<u8> = Vec::with_capacity(16 * 1024);
         let mut buf = [0u8; 512];
-        let mut down_since: Option<f64> = None;
+        let mut cable = Cable::new(
+            self.cfg.disconnect_after_s,
+            self.cfg.reconnect_after_s,
+            self.cfg.link.clone(),
+        );
         while !stop.load(Ordering::SeqCst) {
             let now = self.now_s();
             // Link faults.
-            if port.is_some()
-                && self.cfg.disconnect_after_s.is_some_and(|at| now >= at)
-                && self.rec().disconnects.is_empty()
-            {
+            if port.is_some() && cable.pull_due(now) {
                 port = None;
                 out.clear();
                 self.core.link_lost();
-                down_since = Some(now);
                 self.rec().disconnects.push((now, None));
             }
             if port.is_none() {
-                if let (Some(since), Some(after)) = (down_since, self.cfg.reconnect_after_s)
-                    && now >= since + after
-                    && let Ok(p) = SimPort::open(self.cfg.link.as_deref())
-                {
+                if let Some(p) = cable.replug(now) {
                     port = Some(p);
-                    down_since = None;
                     decoder = FrameDecoder::new();
                     if let Some(last) = self.rec().disconnects.last_mut() {
                         last.1 = Some(now);
@@ -508,19 +505,9 @@ impl Engine {
                 self.next_sample_us = None;
             }
 
-            // Partial writes are normal when the host reads slowly; keep the
-            // rest for the next pass, as the USB stack would, up to a bound.
-            while !out.is_empty() {
-                match p.master.write(&out) {
-                    Ok(n) if n > 0 => {
-                        out.drain(..n);
-                    }
-                    _ => break,
-                }
-            }
-            if out.len() > OUT_QUEUE_LIMIT {
-                self.rec().overflow_bytes += out.len() as u64;
-                out.clear();
+            let dropped = write_queued(&mut p.master, &mut out, OUT_QUEUE_LIMIT);
+            if dropped > 0 {
+                self.rec().overflow_bytes += dropped as u64;
             }
             std::thread::sleep(Duration::from_micros(500));
         }
@@ -557,16 +544,7 @@ impl Engine {
             rec.dropped.insert(s.seq);
             return;
         }
-        let mut touched = false;
-        if self.cfg.corrupt_byte_rate > 0.0 {
-            for byte in &mut b[..len] {
-                if self.faults.chance(self.cfg.corrupt_byte_rate) {
-                    *byte ^= 1 + (self.faults.next_u64() % 255) as u8;
-                    touched = true;
-                }
-            }
-        }
-        if touched {
+        if corrupt_bytes(&mut b[..len], self.cfg.corrupt_byte_rate, &mut self.faults) {
             rec.corrupted.insert(s.seq);
         } else {
             rec.frames_sent_clean += 1;

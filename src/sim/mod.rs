@@ -2,6 +2,7 @@
 
 pub mod camera;
 pub mod daq;
+pub mod faults;
 pub mod forward;
 pub mod pty;
 pub mod render;

@@ -23,6 +23,7 @@
 //! ranges. The device clock is a 32768 Hz RTC with its own start value and
 //! drift; packet timestamps are its low 24 bits.
 
+use super::faults::{Cable, corrupt_bytes, write_queued};
 use super::pty::SimPort;
 use super::rng::Rng;
 use super::swimmer::{JointAngles, Segment, SwimmerParams, VirtualSwimmer, segment_angles};
@@ -785,28 +786,24 @@ impl Engine {
         let mut decoder = DeviceDecoder::new();
         let mut out: Vec<u8> = Vec::with_capacity(16 * 1024);
         let mut buf = [0u8; 256];
-        let mut down_since: Option<f64> = None;
+        let mut cable = Cable::new(
+            self.cfg.disconnect_after_s,
+            self.cfg.reconnect_after_s,
+            self.cfg.link.clone(),
+        );
         while !stop.load(Ordering::SeqCst) {
             let now = self.spawn.elapsed().as_secs_f64();
-            if port.is_some()
-                && self.cfg.disconnect_after_s.is_some_and(|at| now >= at)
-                && self.rec().disconnects.is_empty()
-            {
+            if port.is_some() && cable.pull_due(now) {
                 // The link drops: the firmware stops streaming.
                 port = None;
                 out.clear();
                 self.streaming = false;
                 self.device.apply(&HostCommand::StopStreaming);
-                down_since = Some(now);
                 self.rec().disconnects.push((now, None));
             }
             if port.is_none() {
-                if let (Some(since), Some(after)) = (down_since, self.cfg.reconnect_after_s)
-                    && now >= since + after
-                    && let Ok(p) = SimPort::open(self.cfg.link.as_deref())
-                {
+                if let Some(p) = cable.replug(now) {
                     port = Some(p);
-                    down_since = None;
                     decoder = DeviceDecoder::new();
                     if let Some(last) = self.rec().disconnects.last_mut() {
                         last.1 = Some(now);
@@ -830,17 +827,7 @@ impl Engine {
             if self.streaming {
                 self.emit_due(&mut out);
             }
-            while !out.is_empty() {
-                match p.master.write(&out) {
-                    Ok(n) if n > 0 => {
-                        out.drain(..n);
-                    }
-                    _ => break,
-                }
-            }
-            if out.len() > OUT_QUEUE_LIMIT {
-                out.clear();
-            }
+            write_queued(&mut p.master, &mut out, OUT_QUEUE_LIMIT);
             std::thread::sleep(Duration::from_millis(1));
         }
     }
@@ -879,16 +866,7 @@ impl Engine {
             }
             match packet {
                 Ok(mut bytes) if !lost => {
-                    let mut touched = false;
-                    if self.cfg.corrupt_byte_rate > 0.0 {
-                        for b in &mut bytes {
-                            if self.faults.chance(self.cfg.corrupt_byte_rate) {
-                                *b ^= 1 + (self.faults.next_u64() % 255) as u8;
-                                touched = true;
-                            }
-                        }
-                    }
-                    if touched {
+                    if corrupt_bytes(&mut bytes, self.cfg.corrupt_byte_rate, &mut self.faults) {
                         rec.corrupted.push(next);
                     } else {
                         rec.packets_sent += 1;
