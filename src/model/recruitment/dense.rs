@@ -117,6 +117,11 @@ pub(super) fn polish(m: &[f64], target: &[f64], unmet: &[bool], k: usize, n: usi
 /// row) the least-norm solution over the eigenvectors whose eigenvalues
 /// exceed 1e-13 of the largest, so components along a null direction are
 /// zero rather than amplified.
+///
+/// No hand kernel kept: `psd_solve_timing` (dev profile, loaded machine)
+/// gave 2.5 / 4.3 / 7.6 µs for k = 4 / 8 / 12 against 0.9 / 2.4 / 7.3 µs
+/// for the former hand-written LDLᵀ; a frame makes a few such solves beside
+/// clarabel's milliseconds.
 pub(super) fn solve_psd(g: &[f64], r: &[f64], n: usize) -> Vec<f64> {
     let gm = DMatrix::from_row_slice(n, n, g);
     let rv = DVector::from_column_slice(r);
