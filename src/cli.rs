@@ -946,7 +946,7 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
     let damage = match state {
         // Nothing derived is on disk yet: there is nothing to check against.
         OpenState::Recording | OpenState::RecoveredReadOnly => Vec::new(),
-        _ => crate::run::verify::check_run_files(dir, &meta),
+        _ => crate::station::verify::check_run_files(dir, &meta),
     };
     if damage.is_empty() {
         say!("  status        {status}");

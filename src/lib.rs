@@ -26,6 +26,7 @@ pub mod protocol;
 pub mod recorder;
 pub mod run;
 pub mod sim;
+pub mod station;
 pub mod text;
 pub mod ui;
 pub mod video;

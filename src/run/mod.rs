@@ -1,4 +1,4 @@
-//! Runs: the state machine, folders and files, calibration, the database.
+//! Runs: folders and files, their states, calibration, the database.
 
 pub mod calibration;
 pub mod controller;
@@ -9,4 +9,3 @@ pub mod imu;
 pub mod signals;
 pub mod state;
 pub mod store;
-pub mod verify;

@@ -3,9 +3,9 @@
 //! that `poolside inspect` never calls a damaged run complete and `solve`
 //! can refuse files that do not match each other.
 
-use super::imu::{IMU_SUMMARY_FILE, ImuSummary};
-use super::store::{DAQ_FILE, DaqTable, RunMeta, SIGNALS_FILE, read_frame_list};
-use crate::recorder::{VIDEO_FILE, VIDEO_FRAMES_FILE};
+use crate::run::imu::{IMU_SUMMARY_FILE, ImuSummary};
+use crate::run::store::{DAQ_FILE, DaqTable, RunMeta, SIGNALS_FILE, read_frame_list};
+use crate::station::recorder::{VIDEO_FILE, VIDEO_FRAMES_FILE};
 use crate::video::avi::AviReader;
 use std::path::Path;
 

@@ -1,0 +1,12 @@
+//! The station: the devices' readers brought together while the operator
+//! works. [`recorder`] owns the DAQ and the camera and writes their
+//! streams, [`imu`] records the IMUs, [`controller`] is the run's state
+//! machine (zero, arm, trigger, record, stop, calibrate), [`finish`]
+//! derives and checks a stopped or interrupted run (it needs the video),
+//! [`verify`] checks that a run's files agree, and [`config`] is the one
+//! recipe that starts a station, used by the command line and the app.
+
+pub mod controller;
+pub mod imu;
+pub mod recorder;
+pub mod verify;
