@@ -700,7 +700,7 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
     let mut write_failure = None;
     while start.elapsed().as_secs_f64() < a.duration {
         let t = start.elapsed().as_secs_f64();
-        if let Some(f) = crate::run::disk::poll_failure(&ctl.station, imu_recorder.as_ref()) {
+        if let Some(f) = crate::station::poll_failure(&ctl.station, imu_recorder.as_ref()) {
             let seen_s = ctl.station.clock.now_s();
             eprintln!("{}", crate::run::disk::failure_line(&f, seen_s));
             write_failure = Some(f);

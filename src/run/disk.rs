@@ -473,7 +473,7 @@ pub fn holds_data(dir: &Path) -> bool {
         head.iter().filter(|&&b| b == b'\n').count() >= 2
     };
     if has_row(&dir.join(super::store::DAQ_FILE))
-        || has_row(&dir.join(crate::recorder::VIDEO_FRAMES_FILE))
+        || has_row(&dir.join(super::store::VIDEO_FRAMES_FILE))
     {
         return true;
     }
@@ -502,20 +502,6 @@ pub fn mark_failed(meta: &mut super::store::RunMeta, f: &WriteFailure) {
         f.kept_text()
     ));
     meta.write_failure = Some(f.clone());
-}
-
-/// The first write failure of a run from the recorder or the IMUs; an
-/// IMU failure is passed on to the recorder, which cuts its streams too.
-pub fn poll_failure(
-    station: &crate::recorder::Station,
-    imu: Option<&super::imu::ImuRecorder>,
-) -> Option<WriteFailure> {
-    if let Some(f) = station.write_failure() {
-        return Some(f);
-    }
-    let f = imu.and_then(|r| r.alarm.get())?;
-    station.report_failure(f.clone());
-    Some(f)
 }
 
 /// The command line's line for a failed write, `seen_s` being when it is

@@ -6,6 +6,7 @@ pub mod db;
 pub mod disk;
 pub mod files;
 pub mod imu;
+pub mod layout;
 pub mod signals;
 pub mod state;
 pub mod store;

@@ -1,18 +1,5 @@
-//! Session and run folders, `run.json`, and the stream files.
-//!
-//! Layout (after iDAQ, thesis appendix D):
-//! ```text
-//! <data root>/poolside.sqlite                   index of every session and run
-//! <data root>/YYYY-MM-DD_<session>/             session folder
-//!     calibration/calib_<stamp>.json            force calibrations, reusable
-//!     YYYY-Month-DD_Athlete_<ID>_<NNN>/         one run; NNN per day, never reused
-//!         run.json                              metadata and figures, written atomically
-//!         run.lock                              held while recording
-//!         daq.csv                               raw stream, appended while recording
-//!         events.csv                            LED, disconnects, warnings, appended
-//!         signals.csv                           velocity, distance, forces (at Stop)
-//!         calibration.json                      copy of the calibration used
-//! ```
+//! Session and run folders, `run.json`, and the stream files (their
+//! names and columns are [`super::layout`]'s).
 
 use super::files::{StoreError, read_json, write_json_atomic};
 use crate::acquisition::daq::{DaqReaderStats, DaqSample};
@@ -23,19 +10,8 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-pub const RUN_SCHEMA: &str = "poolside.run";
-pub const RUN_VERSION: u32 = 1;
-pub const DAQ_FILE: &str = "daq.csv";
-pub const EVENTS_FILE: &str = "events.csv";
-pub const SIGNALS_FILE: &str = "signals.csv";
-pub const RUN_FILE: &str = "run.json";
-pub const LOCK_FILE: &str = "run.lock";
-const COUNTER_FILE: &str = ".poolside-runs.json";
-
-pub const DAQ_HEADER: &str = "seq,device_s,arrival_s,t_s,encoder_counts,force1_counts,force2_counts,force3_counts,led,line_m,force1_n,force2_n,force3_n,a0_counts,a1_counts,a2_counts,a3_counts,a4_counts,a5_counts,a6_counts,a7_counts";
-pub const SIGNALS_HEADER: &str =
-    "t_s,line_m,distance_m,velocity_m_s,force1_n,force2_n,force3_n,force_total_n,led";
-pub const EVENTS_HEADER: &str = "t_s,kind,detail";
+// moved: issue 14 re-export (the names are the layout's)
+pub use super::layout::*;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -193,7 +169,7 @@ pub fn read_frame_list(path: &Path) -> Result<FrameList, StoreError> {
     let bytes = std::fs::read(path).map_err(|e| StoreError::io(path, e))?;
     let text = String::from_utf8_lossy(&bytes);
     let mut lines = text.split('\n').peekable();
-    if lines.next().map(str::trim_end) != Some(crate::recorder::VIDEO_FRAMES_HEADER) {
+    if lines.next().map(str::trim_end) != Some(VIDEO_FRAMES_HEADER) {
         return Err(StoreError::BadCsv {
             path: path.to_path_buf(),
             line: 1,
@@ -263,7 +239,7 @@ pub fn read_video_frames(
 /// Frame times for playback on the DAQ's clock: the driver's stamps less
 /// the LED-measured offset when sync was verified (else as stamped).
 pub fn video_playback_times(run_dir: &Path, meta: &RunMeta) -> Result<Vec<f64>, StoreError> {
-    let frames = read_video_frames(&run_dir.join(crate::recorder::VIDEO_FRAMES_FILE), true)?;
+    let frames = read_video_frames(&run_dir.join(VIDEO_FRAMES_FILE), true)?;
     let offset_s = if meta.sync.verified {
         meta.sync.offset_mean_ms.unwrap_or(0.0) * 1e-3
     } else {

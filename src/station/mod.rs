@@ -10,3 +10,19 @@ pub mod controller;
 pub mod imu;
 pub mod recorder;
 pub mod verify;
+
+use crate::run::disk::WriteFailure;
+
+/// The first write failure of a run from the recorder or the IMUs; an
+/// IMU failure is passed on to the recorder, which cuts its streams too.
+pub fn poll_failure(
+    station: &recorder::Station,
+    imu: Option<&imu::ImuRecorder>,
+) -> Option<WriteFailure> {
+    if let Some(f) = station.write_failure() {
+        return Some(f);
+    }
+    let f = imu.and_then(|r| r.alarm.get())?;
+    station.report_failure(f.clone());
+    Some(f)
+}

@@ -104,9 +104,8 @@ pub struct VideoStream {
 
 /// Frames waiting for the recorder: two seconds at 50 fps.
 const CAMERA_QUEUE: usize = 100;
-pub const VIDEO_FILE: &str = "video.avi";
-pub const VIDEO_FRAMES_FILE: &str = "video_frames.csv";
-pub const VIDEO_FRAMES_HEADER: &str = "frame,camera_index,t_s";
+// moved: issue 14 re-export (the run folder's layout is run::store's)
+pub use crate::run::layout::{VIDEO_FILE, VIDEO_FRAMES_FILE, VIDEO_FRAMES_HEADER};
 
 enum RecCmd {
     Begin {

@@ -327,7 +327,7 @@ impl Worker {
     fn tick(&mut self) {
         let now = Instant::now();
         if self.ctl.state() == RunState::Recording
-            && let Some(f) = crate::run::disk::poll_failure(&self.ctl.station, self.imu.as_ref())
+            && let Some(f) = crate::station::poll_failure(&self.ctl.station, self.imu.as_ref())
         {
             // Nothing more can be written: stop now, keeping what was.
             self.failure_sent = true;
