@@ -4,13 +4,11 @@
 //! minute, reporting memory, file handles and threads after each run. A leak
 //! shows as growth from the first runs (after warm-up) to the last.
 
-use crate::cli::{CameraArgs, SimFaults};
-use crate::clock::SessionClock;
-use crate::recorder::Station;
-use crate::run::controller::{RunController, RunSetup};
-use crate::run::store::{RunMeta, SessionDir};
-use crate::sim::daq::DaqSimulator;
-use crate::sim::swimmer::Technique;
+use crate::demo::{DaqSimSettings, Demo, SyntheticCamera};
+use crate::run::store::RunMeta;
+use crate::station::config::{CameraConfig, StationConfig, build};
+use crate::station::controller::RunSetup;
+use crate::station::imu::start_imus;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -141,25 +139,19 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
             temp.clone()
         }
     };
-    let session = SessionDir::open_or_create(&session_path).map_err(|e| e.to_string())?;
-    let (units, cal_ref) = crate::cli::choose_calibration(&session, None)?;
-    let cfg = crate::cli::sim_config(Technique::T1, 1, &SimFaults::default())?;
-    let sim =
-        DaqSimulator::spawn(cfg).map_err(|e| format!("could not start the DAQ simulator: {e}"))?;
-    let clock = SessionClock::start();
-    let reader = crate::acquisition::daq::DaqReaderConfig {
-        port: sim.path().to_path_buf(),
-        rate_hz: 1000,
-        ..Default::default()
+    let mut demo = Demo::spawn(&DaqSimSettings::default())?;
+    let cfg = StationConfig {
+        session: session_path.clone(),
+        calibration_file: None,
+        daq_port: demo.daq_port().to_path_buf(),
+        daq_rate_hz: 1000,
+        camera: CameraConfig {
+            fps: s.fps,
+            ..Default::default()
+        },
     };
-    let mut station = Station::start(clock, reader, units).map_err(|e| format!("DAQ: {e}"))?;
-    let cam = CameraArgs {
-        fps: s.fps,
-        ..Default::default()
-    };
-    crate::cli::start_camera(&cam, true, 1, Some(&sim), &mut station)?;
-    let mut ctl = RunController::new(station, session, cal_ref);
-    let swimmer = sim.config.swimmer.clone();
+    let mut ctl = build(&cfg, Some(demo.camera(&SyntheticCamera::default())))?.controller;
+    let clock = ctl.station.clock;
     println!(
         "soak: {:.0} min, a {:.0} s run every {:.0} s: DAQ 1 kHz, camera {:.0} fps 640×480, {} IMUs; session {}",
         s.total_s / 60.0,
@@ -190,10 +182,15 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
             ..Default::default()
         };
         let dir = ctl.start_recording(&setup).map_err(|e| e.to_string())?;
-        let (imu, imu_sims) = if s.imus {
-            crate::run::imu::start_for_record(clock, &dir, &[], true, &swimmer, s.run_s)
+        let imu = if s.imus {
+            let sensors = demo.start_imus(s.run_s);
+            let started = start_imus(clock, &dir, &[], Some(sensors));
+            for n in &started.notes {
+                eprintln!("{n}");
+            }
+            started.recorder
         } else {
-            (None, Vec::new())
+            None
         };
         // LED flashes as in a real run, so the LED check runs every time.
         let t0 = Instant::now();
@@ -208,7 +205,7 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
         }
         ctl.station.set_led(false);
         let imu_summary = imu.map(|r| r.stop());
-        drop(imu_sims);
+        demo.stop_imus();
         let dir = ctl.stop().map_err(|e| e.to_string())?;
         ctl.reset().map_err(|e| e.to_string())?;
         let meta = RunMeta::load(&dir).map_err(|e| e.to_string())?;
@@ -257,7 +254,7 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
         }
     }
     drop(ctl);
-    drop(sim);
+    drop(demo);
     let base = baseline_runs(&runs, s.warmup_s);
     let rss = growth_percent(base, &runs, |r| r.rss_mib);
     let fds = growth_percent(base, &runs, |r| r.open_fds as f64);

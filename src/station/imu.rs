@@ -512,32 +512,26 @@ fn finish_run(
     Ok(summary)
 }
 
-/// The IMUs of a `poolside record` run, started.
+/// The IMUs of a run, started.
 pub struct ImuStart {
     pub recorder: Option<ImuRecorder>,
-    pub sims: Vec<crate::sim::shimmer::ShimmerSimulator>,
     /// Requested sensors that did not start (for `run.json`).
     pub failures: Vec<ImuRunCounts>,
     /// Plain-words lines for the operator.
     pub notes: Vec<String>,
 }
 
-/// For `poolside record`: starts the IMUs given as `SEGMENT=PORT`, or the
-/// four simulated ones (their calibration posture scaled to fit a short
-/// run: standing up to 10 s, lying up to 5 s). Each sensor that cannot
+/// Starts the IMUs given as `SEGMENT=PORT` and the `simulated` ones (the
+/// demo's sensors, or why they did not start). Each sensor that cannot
 /// start is a failure, reported, not a reason to lose the others.
 pub fn start_imus(
     clock: SessionClock,
     run_dir: &Path,
     imus: &[String],
-    simulate: bool,
-    swimmer: &crate::sim::swimmer::SwimmerParams,
-    duration_s: f64,
+    simulated: Option<Result<Vec<ImuSensorSpec>, String>>,
 ) -> ImuStart {
-    use crate::sim::shimmer::{CalibrationPosture, spawn_four};
     let mut out = ImuStart {
         recorder: None,
-        sims: Vec::new(),
         failures: Vec::new(),
         notes: Vec::new(),
     };
@@ -563,26 +557,10 @@ pub fn start_imus(
             )),
         }
     }
-    if simulate {
-        let posture = CalibrationPosture {
-            stand_s: (duration_s / 4.0).min(10.0),
-            lie_s: (duration_s / 6.0).min(5.0),
-            ..CalibrationPosture::default()
-        };
-        // The same swimmer as the tow line's and the camera's.
-        match spawn_four(swimmer, posture, swimmer.seed, std::time::Instant::now()) {
-            Ok(s) => out.sims = s,
-            Err(e) => out.failures.push(fail(
-                "simulated",
-                "",
-                format!("could not start the IMU simulators: {e}"),
-            )),
-        }
-        specs.extend(
-            out.sims
-                .iter()
-                .map(|s| ImuSensorSpec::new(s.config.segment, s.path())),
-        );
+    match simulated {
+        Some(Ok(s)) => specs.extend(s),
+        Some(Err(why)) => out.failures.push(fail("simulated", "", why)),
+        None => {}
     }
     if specs.is_empty() {
         return out;
@@ -615,7 +593,7 @@ pub fn start_imus(
     out
 }
 
-/// For `poolside record`: stops the IMUs; per sensor its counts (a sensor
+/// Stops the IMUs; per sensor its counts (a sensor
 /// that dropped out and never came back is a failure) and plain-words
 /// lines for the operator.
 pub fn stop_imus(rec: Option<ImuRecorder>) -> (Vec<ImuRunCounts>, Vec<String>) {
@@ -669,33 +647,13 @@ pub fn stop_imus(rec: Option<ImuRecorder>) -> (Vec<ImuRunCounts>, Vec<String>) {
     (counts, lines)
 }
 
-/// The desktop app's start: [`start_imus`], its lines on stderr.
-pub fn start_for_record(
-    clock: SessionClock,
-    run_dir: &Path,
-    imus: &[String],
-    simulate: bool,
-    swimmer: &crate::sim::swimmer::SwimmerParams,
-    duration_s: f64,
-) -> (
-    Option<ImuRecorder>,
-    Vec<crate::sim::shimmer::ShimmerSimulator>,
-) {
-    let s = start_imus(clock, run_dir, imus, simulate, swimmer, duration_s);
-    for n in &s.notes {
-        eprintln!("{n}");
-    }
-    (s.recorder, s.sims)
-}
-
-/// The desktop app's stop: [`stop_imus`], its lines on stderr; returns
-/// the first write failure of the IMU files, if any.
-pub fn stop_for_record(rec: Option<ImuRecorder>) -> Option<WriteFailure> {
+/// The first write failure of the IMU files, then [`stop_imus`].
+pub fn stop_with_failure(
+    rec: Option<ImuRecorder>,
+) -> (Vec<ImuRunCounts>, Vec<String>, Option<WriteFailure>) {
     let alarm = rec.as_ref().map(|r| r.alarm.clone());
-    for l in stop_imus(rec).1 {
-        eprintln!("{l}");
-    }
-    alarm.and_then(|a| a.get())
+    let (counts, lines) = stop_imus(rec);
+    (counts, lines, alarm.and_then(|a| a.get()))
 }
 
 #[cfg(test)]

@@ -6,6 +6,7 @@
 //! [`verify`] checks that a run's files agree, and [`config`] is the one
 //! recipe that starts a station, used by the command line and the app.
 
+pub mod config;
 pub mod controller;
 pub mod imu;
 pub mod recorder;

@@ -4,20 +4,17 @@
 //! the UI. The UI sends [`RigCmd`]s and reads [`RigEvent`]s; live traces
 //! come straight from the station's shared [`LiveBuffer`].
 
-use crate::acquisition::daq::DaqReaderConfig;
-use crate::cli::{CameraArgs, SimFaults};
-use crate::clock::SessionClock;
-use crate::recorder::{LiveBuffer, Station};
+use crate::demo::{DaqSimSettings, Demo, SyntheticCamera};
+use crate::rng::Rng;
 use crate::run::calibration::ForceCalibration;
-use crate::run::controller::{
-    CalibrationOutcome, CalibrationStep, RunController, RunError, RunSetup,
-};
 use crate::run::state::RunState;
 use crate::run::store::{CalibrationRef, RunMeta, SessionDir};
-use crate::sim::daq::DaqSimulator;
-use crate::sim::rng::Rng;
-use crate::sim::swimmer::SwimmerParams;
-use crate::sim::swimmer::Technique;
+use crate::station::config::{CameraConfig, StationConfig, build};
+use crate::station::controller::{
+    CalibrationOutcome, CalibrationStep, RunController, RunError, RunSetup,
+};
+use crate::station::imu::{ImuRecorder, SharedImuLive, start_imus, stop_with_failure};
+use crate::station::recorder::LiveBuffer;
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded, unbounded};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -117,7 +114,7 @@ pub enum RigEvent {
     Stopped(PathBuf),
     Status(Box<DeviceStatus>),
     /// The IMUs' live traces of the run now recording (None: stopped).
-    ImuLive(Option<crate::run::imu::SharedImuLive>),
+    ImuLive(Option<SharedImuLive>),
     CalStep(CalibrationStep),
     CalOutcome(Box<CalibrationOutcome>),
     CalFailed(String),
@@ -142,7 +139,7 @@ impl Rig {
             .name("rig".into())
             .spawn(move || {
                 let notify = Notify { tx: ev_tx, wake };
-                match build(&cfg) {
+                match build_rig(&cfg) {
                     Ok((ctl, sim, cal)) => Worker::new(ctl, sim, cal, notify, rx, cal_rx).run(),
                     Err(e) => notify.send(RigEvent::Error(format!("devices: {e}"))),
                 }
@@ -188,49 +185,50 @@ impl Notify {
     }
 }
 
-type Built = (RunController, Option<DaqSimulator>, CalibrationRef);
+type Built = (RunController, Option<Demo>, CalibrationRef);
 
-/// Builds the station the way `poolside record` does (the same helpers).
-fn build(cfg: &RigConfig) -> Result<Built, String> {
-    let session = SessionDir::open_or_create(&cfg.session).map_err(|e| e.to_string())?;
-    let (units, cal_ref) = crate::cli::choose_calibration(&session, None)?;
-    let mut sim = None;
-    let port = if cfg.simulate {
-        let c = crate::cli::sim_config(Technique::T1, cfg.seed, &SimFaults::default())?;
-        let s = DaqSimulator::spawn(c)
-            .map_err(|e| format!("could not start the DAQ simulator: {e}"))?;
-        let p = s.path().to_path_buf();
-        sim = Some(s);
-        p
+/// Builds the station through the recipe `poolside record` uses, on the
+/// demo's simulated devices or on the configured ports.
+fn build_rig(cfg: &RigConfig) -> Result<Built, String> {
+    let demo = if cfg.simulate {
+        Some(Demo::spawn(&DaqSimSettings {
+            seed: cfg.seed,
+            ..Default::default()
+        })?)
     } else {
-        if cfg.daq_port.trim().is_empty() {
-            return Err("no DAQ port set (Debug: DAQ port), or switch to simulated devices".into());
+        None
+    };
+    let daq_port = match &demo {
+        Some(d) => d.daq_port().to_path_buf(),
+        None => {
+            if cfg.daq_port.trim().is_empty() {
+                return Err(
+                    "no DAQ port set (Debug: DAQ port), or switch to simulated devices".into(),
+                );
+            }
+            PathBuf::from(cfg.daq_port.trim())
         }
-        PathBuf::from(cfg.daq_port.trim())
     };
-    let reader = DaqReaderConfig {
-        port,
-        rate_hz: cfg.rate_hz,
-        ..Default::default()
+    let station = StationConfig {
+        session: cfg.session.clone(),
+        calibration_file: None,
+        daq_port,
+        daq_rate_hz: cfg.rate_hz,
+        // The camera as `poolside record --simulate` has it by default.
+        camera: CameraConfig {
+            device_index: cfg.camera_index,
+            ..Default::default()
+        },
     };
-    let mut station =
-        Station::start(SessionClock::start(), reader, units).map_err(|e| format!("DAQ: {e}"))?;
-    // The camera as `poolside record --simulate` has it by default.
-    let cam = CameraArgs {
-        camera: cfg.camera_index,
-        ..Default::default()
-    };
-    crate::cli::start_camera(&cam, cfg.simulate, cfg.seed, sim.as_ref(), &mut station)?;
-    Ok((
-        RunController::new(station, session, cal_ref.clone()),
-        sim,
-        cal_ref,
-    ))
+    let synthetic = SyntheticCamera::default();
+    let built = build(&station, demo.as_ref().map(|d| d.camera(&synthetic)))?;
+    Ok((built.controller, demo, built.calibration))
 }
 
 struct Worker {
     ctl: RunController,
-    sim: Option<DaqSimulator>,
+    /// The simulated devices in demo mode.
+    demo: Option<Demo>,
     cal: CalibrationRef,
     out: Notify,
     rx: Receiver<RigCmd>,
@@ -242,9 +240,8 @@ struct Worker {
     last_status: Instant,
     last_counts: (Instant, u64, u64),
     last_sync: Option<(bool, String)>,
-    /// The IMUs of the run recording now, and their simulators in demo mode.
-    imu: Option<crate::run::imu::ImuRecorder>,
-    imu_sims: Vec<crate::sim::shimmer::ShimmerSimulator>,
+    /// The IMUs of the run recording now.
+    imu: Option<ImuRecorder>,
     /// The run's write failure was sent to the UI (once per run).
     failure_sent: bool,
 }
@@ -252,7 +249,7 @@ struct Worker {
 impl Worker {
     fn new(
         ctl: RunController,
-        sim: Option<DaqSimulator>,
+        demo: Option<Demo>,
         cal: CalibrationRef,
         out: Notify,
         rx: Receiver<RigCmd>,
@@ -261,12 +258,12 @@ impl Worker {
         let live = ctl.station.live.clone();
         out.send(RigEvent::Started {
             live,
-            simulated: sim.is_some(),
+            simulated: demo.is_some(),
         });
         out.send(RigEvent::State(ctl.state()));
         Self {
             ctl,
-            sim,
+            demo,
             cal,
             out,
             rx,
@@ -279,7 +276,6 @@ impl Worker {
             last_counts: (Instant::now(), 0, 0),
             last_sync: None,
             imu: None,
-            imu_sims: Vec::new(),
             failure_sent: false,
         }
     }
@@ -403,7 +399,7 @@ impl Worker {
                 .as_ref()
                 .map(|d| format!("{} serial {} firmware {}", d.board, d.serial, d.firmware));
         }
-        let imus = if self.sim.is_some() { 4 } else { 0 };
+        let imus = if self.demo.is_some() { Demo::IMUS } else { 0 };
         // The rate measured over the last second (the configured one).
         let figures = self.ctl.station.stream_figures(s.daq_rate_hz, imus);
         let needs =
@@ -511,38 +507,30 @@ impl Worker {
             }
             self.tick();
         }
-        setup.simulated = self.sim.is_some();
-        setup.simulation = self
-            .sim
-            .as_ref()
-            .and_then(|s| serde_json::to_value(&s.config).ok());
+        setup.simulated = self.demo.is_some();
+        setup.simulation = self.demo.as_ref().and_then(Demo::simulation);
         let r = self.ctl.start_recording(&setup);
         if let Some(dir) = self.result(r) {
             // Demo mode: four simulated Shimmer3s (shank, thigh, pelvis,
             // trunk) through the real readers, recorded with the run.
-            if self.sim.is_some() {
-                // The same swimmer as the tow line's and the camera's.
-                let swimmer = self.sim.as_ref().map_or_else(
-                    || SwimmerParams::preset(Technique::T1, 1),
-                    |s| s.config.swimmer.clone(),
-                );
-                let (rec, sims) = crate::run::imu::start_for_record(
-                    self.ctl.station.clock,
-                    &dir,
-                    &[],
-                    true,
-                    &swimmer,
-                    // Scales the calibration posture to stand 2 s, lie 1.3 s.
-                    8.0,
-                );
-                self.out
-                    .send(RigEvent::ImuLive(rec.as_ref().map(|r| r.live.clone())));
-                if rec.is_none() {
-                    self.out
-                        .send(RigEvent::Error("IMUs did not start (see the log)".into()));
+            if let Some(demo) = self.demo.as_mut() {
+                // Scales the calibration posture to stand 2 s, lie 1.3 s.
+                let sensors = demo.start_imus(8.0);
+                let s = start_imus(self.ctl.station.clock, &dir, &[], Some(sensors));
+                self.out.send(RigEvent::ImuLive(
+                    s.recorder.as_ref().map(|r| r.live.clone()),
+                ));
+                if s.recorder.is_none() {
+                    self.out.send(RigEvent::Error(format!(
+                        "IMUs did not start: {}",
+                        s.notes.join("; ")
+                    )));
+                } else {
+                    for n in s.notes {
+                        self.out.send(RigEvent::Info(n));
+                    }
                 }
-                self.imu = rec;
-                self.imu_sims = sims;
+                self.imu = s.recorder;
             }
             self.failure_sent = false;
             self.out.send(RigEvent::Recording(dir));
@@ -550,8 +538,12 @@ impl Worker {
     }
 
     fn stop_imus(&mut self) {
-        if self.imu.is_some() || !self.imu_sims.is_empty() {
-            if let Some(f) = crate::run::imu::stop_for_record(self.imu.take())
+        if self.imu.is_some() || self.demo.as_ref().is_some_and(Demo::has_imus) {
+            let (_, lines, failure) = stop_with_failure(self.imu.take());
+            for l in lines {
+                self.out.send(RigEvent::Info(l));
+            }
+            if let Some(f) = failure
                 && !self.failure_sent
             {
                 self.failure_sent = true;
@@ -559,7 +551,9 @@ impl Worker {
                 self.ctl.station.report_failure(f.clone());
                 self.out.send(RigEvent::WriteFailed(Box::new(f)));
             }
-            self.imu_sims.clear();
+            if let Some(d) = self.demo.as_mut() {
+                d.stop_imus();
+            }
             self.out.send(RigEvent::ImuLive(None));
         }
     }
@@ -602,7 +596,7 @@ impl Worker {
         let cal_rx = self.cal_rx.clone();
         // Forget answers left from an earlier, cancelled wizard.
         while cal_rx.try_recv().is_ok() {}
-        let sim = self.sim.as_ref();
+        let demo = self.demo.as_ref();
         let mut operator = |step: CalibrationStep| -> Result<(), String> {
             out.send(RigEvent::CalStep(step));
             match cal_rx.recv() {
@@ -613,15 +607,8 @@ impl Worker {
             }
             // Demo mode: the wizard's confirmation moves the simulated
             // weights, as the operator's hands would.
-            if let Some(s) = sim {
-                let mut w = s.world();
-                *w = Default::default();
-                match step {
-                    CalibrationStep::Unload => {}
-                    CalibrationStep::HangOnBlock(k) => w.hung_kg[k] = mass_kg,
-                    CalibrationStep::HangOnRig => w.rig_kg = demo_rig_kg.unwrap_or(mass_kg),
-                }
-                drop(w);
+            if let Some(d) = demo {
+                d.load_for(step, mass_kg, demo_rig_kg.unwrap_or(mass_kg));
                 std::thread::sleep(Duration::from_millis(100));
             }
             Ok(())
