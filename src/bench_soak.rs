@@ -207,6 +207,9 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
         let imu_summary = imu.map(|r| r.stop());
         demo.stop_imus();
         let dir = ctl.stop().map_err(|e| e.to_string())?;
+        for w in ctl.take_warnings() {
+            eprintln!("warning: {w}");
+        }
         ctl.reset().map_err(|e| e.to_string())?;
         let meta = RunMeta::load(&dir).map_err(|e| e.to_string())?;
         let (imu_packets, imu_lost) = match &imu_summary {

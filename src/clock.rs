@@ -119,6 +119,22 @@ pub struct ClockFitReport {
     pub hull_points: usize,
 }
 
+impl std::fmt::Display for ClockFitReport {
+    /// As `poolside inspect` prints a fit: offset, origin, drift, residuals.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "offset {:.6} s at device {:.3} s, drift {:+.2} ppm, residual rms {:.3} ms (max {:.3} ms), {} packets",
+            self.map.offset_s,
+            self.map.device_origin_s,
+            self.map.drift_ppm,
+            self.residual_rms_s * 1e3,
+            self.residual_max_s * 1e3,
+            self.packets
+        )
+    }
+}
+
 /// Online fit of a device clock to session time from packet arrivals.
 ///
 /// A packet can arrive late (USB scheduling, the OS, a busy reader) but never

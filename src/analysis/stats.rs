@@ -29,6 +29,29 @@ pub fn mean_sd(v: impl IntoIterator<Item = f64>) -> Option<MeanSd> {
     })
 }
 
+/// Mean and population standard deviation (divides by n, not n − 1) of
+/// every value, in two passes: the force calibration's noise and the zero
+/// levels, whose figures in calibration files must not move (iDAQ's rule).
+pub fn mean_sd_population<I>(v: I) -> Option<MeanSd>
+where
+    I: IntoIterator<Item = f64>,
+    I::IntoIter: Clone,
+{
+    let v = v.into_iter();
+    let n = v.clone().count();
+    if n == 0 {
+        return None;
+    }
+    let nf = n as f64;
+    let mean = v.clone().sum::<f64>() / nf;
+    let var = v.map(|x| (x - mean).powi(2)).sum::<f64>() / nf;
+    Some(MeanSd {
+        mean,
+        sd: var.sqrt(),
+        n,
+    })
+}
+
 /// Indices of `t` inside `[from_s, to_s]` (t sorted).
 pub fn window(t: &[f64], from_s: f64, to_s: f64) -> std::ops::Range<usize> {
     let a = t.partition_point(|&x| x < from_s);
@@ -92,6 +115,57 @@ pub fn median(v: &mut [f64]) -> Option<f64> {
         v[n / 2]
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
+}
+
+/// iDAQ's "Mean & Eggers" over a span of a run's signals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowStats {
+    /// The span, its ends in order.
+    pub from_s: f64,
+    pub to_s: f64,
+    /// The samples inside it.
+    pub range: std::ops::Range<usize>,
+    pub velocity: Option<MeanSd>,
+    pub force: Option<MeanSd>,
+    /// Velocity peaks (`true`) and troughs, indices into the whole series,
+    /// a swing counting when it exceeds the span's velocity SD.
+    pub velocity_extrema: Vec<(usize, bool)>,
+}
+
+/// The mean window's statistic, one rule for the app and the saved run:
+/// the span's ends may come in either order; fewer than two samples inside
+/// it is no window (`None`: a spread and a swing need two).
+pub fn window_stats(
+    t_s: &[f64],
+    velocity_m_s: &[f64],
+    force_n: &[f64],
+    from_s: f64,
+    to_s: f64,
+) -> Option<WindowStats> {
+    let (a, b) = if from_s <= to_s {
+        (from_s, to_s)
+    } else {
+        (to_s, from_s)
+    };
+    let r = window(t_s, a, b);
+    if r.len() < 2 {
+        return None;
+    }
+    let velocity = mean_sd(velocity_m_s[r.clone()].iter().copied());
+    let force = mean_sd(force_n[r.clone()].iter().copied());
+    let sd = velocity.map(|m| m.sd).unwrap_or(0.0);
+    let velocity_extrema = peaks_and_troughs(&velocity_m_s[r.clone()], sd.max(1e-6))
+        .into_iter()
+        .map(|(i, peak)| (r.start + i, peak))
+        .collect();
+    Some(WindowStats {
+        from_s: a,
+        to_s: b,
+        range: r,
+        velocity,
+        force,
+        velocity_extrema,
     })
 }
 

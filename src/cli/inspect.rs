@@ -2,7 +2,7 @@
 //! words (recovering a run whose recording was cut, where it may).
 
 use crate::run::store::DaqTable;
-use crate::station::controller::{OpenState, open_run};
+use crate::station::controller::{OpenState, open_run_with_warnings};
 use crate::text::terminal_safe;
 
 pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
@@ -16,7 +16,10 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
             let _ = writeln!(out, $($t)*);
         }};
     }
-    let (meta, state) = open_run(dir).map_err(|e| e.to_string())?;
+    let (meta, state, warnings) = open_run_with_warnings(dir).map_err(|e| e.to_string())?;
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
     say!("run {}  ({})", meta.run_id, dir.display());
     let status = match state {
         OpenState::Complete => "complete".to_string(),
@@ -129,16 +132,7 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
             p.clock_segments
         );
         for (i, f) in r.clock_fits.iter().enumerate() {
-            say!(
-                "  clock fit {}   offset {:.6} s at device {:.3} s, drift {:+.2} ppm, residual rms {:.3} ms (max {:.3} ms), {} packets",
-                i + 1,
-                f.map.offset_s,
-                f.map.device_origin_s,
-                f.map.drift_ppm,
-                f.residual_rms_s * 1e3,
-                f.residual_max_s * 1e3,
-                f.packets
-            );
+            say!("  clock fit {}   {f}", i + 1);
         }
         match &d.cut {
             Some(c) => say!(

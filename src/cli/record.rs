@@ -205,6 +205,9 @@ pub fn record(a: &RecordArgs) -> Result<PathBuf, String> {
         d.stop_imus();
     }
     let dir = ctl.stop().map_err(|e| e.to_string())?;
+    for w in ctl.take_warnings() {
+        eprintln!("warning: {w}");
+    }
     ctl.reset().map_err(|e| e.to_string())?;
     if !imu_counts.is_empty() {
         crate::run::imu::note_in_run(&dir, &imu_counts).map_err(|e| e.to_string())?;

@@ -6,6 +6,7 @@
 //! Calibrations are files kept in the session folder and reusable later.
 
 use super::files::{StoreError, read_json, write_json_atomic};
+use crate::analysis::stats::mean_sd_population;
 use crate::protocol::daq::ENCODER_COUNTS_PER_REV;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -128,9 +129,9 @@ impl ForceCalibration {
         let load_n = mass_kg * g_m_s2;
         let mut blocks = Vec::with_capacity(3);
         for k in 0..3 {
-            let (m0, _) = mean_sd(&noload[k])
+            let (m0, _) = counts_mean_sd(&noload[k])
                 .ok_or(format!("block {}: the no-load recording is empty", k + 1))?;
-            let (m1, sd1) = mean_sd(&loaded[k])
+            let (m1, sd1) = counts_mean_sd(&loaded[k])
                 .ok_or(format!("block {}: the loaded recording is empty", k + 1))?;
             let gain = (m1 - m0) / load_n;
             if gain.abs() < 1.0 {
@@ -213,15 +214,9 @@ impl ForceCalibration {
     }
 }
 
-/// Mean and standard deviation.
-pub fn mean_sd(v: &[i32]) -> Option<(f64, f64)> {
-    if v.is_empty() {
-        return None;
-    }
-    let n = v.len() as f64;
-    let m = v.iter().map(|&x| x as f64).sum::<f64>() / n;
-    let var = v.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / n.max(1.0);
-    Some((m, var.sqrt()))
+/// Mean and population SD of raw counts (see [`mean_sd_population`]).
+fn counts_mean_sd(v: &[i32]) -> Option<(f64, f64)> {
+    mean_sd_population(v.iter().map(|&x| x as f64)).map(|m| (m.mean, m.sd))
 }
 
 /// Converts raw DAQ counts to metres and newtons.

@@ -189,15 +189,7 @@ pub fn inspect_lines(run_dir: &Path) -> Vec<String> {
             r.timestamp_misfits
         ));
         if let Some(f) = &x.refit {
-            out.push(format!(
-                "  clock fit     offset {:.6} s at device {:.3} s, drift {:+.2} ppm, residual rms {:.3} ms (max {:.3} ms), {} packets",
-                f.map.offset_s,
-                f.map.device_origin_s,
-                f.map.drift_ppm,
-                f.residual_rms_s * 1e3,
-                f.residual_max_s * 1e3,
-                f.packets
-            ));
+            out.push(format!("  clock fit     {f}"));
         }
     }
     match (&s.angles, &s.angles_error) {

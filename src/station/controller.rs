@@ -1,10 +1,10 @@
 //! The run controller: the state machine driving the station and the run
 //! folders, from Acquire Zero to Reset, plus finishing and recovering runs.
 
-use crate::analysis::stats::{self, peaks_and_troughs};
+use crate::analysis::stats;
 use crate::analysis::velocity::{DEFAULT_VELOCITY_CUTOFF_HZ, velocity_from_line};
 use crate::clock::{ClockFit, ClockFitReport};
-use crate::run::calibration::{DaqUnits, ForceCalibration, mean_sd};
+use crate::run::calibration::{DaqUnits, ForceCalibration};
 use crate::run::db::{DB_FILE, Database};
 use crate::run::files::StoreError;
 use crate::run::state::{RunAction, RunState};
@@ -52,6 +52,9 @@ pub struct RunController {
     calibration: CalibrationRef,
     active: Option<ActiveRun>,
     pub last_run: Option<PathBuf>,
+    /// Warnings for the operator that are not the run's own (the
+    /// database's index); the caller prints or shows them.
+    warnings: Vec<String>,
 }
 
 impl RunController {
@@ -63,7 +66,13 @@ impl RunController {
             calibration,
             active: None,
             last_run: None,
+            warnings: Vec::new(),
         }
+    }
+
+    /// The warnings gathered since the last call (see the field).
+    pub fn take_warnings(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.warnings)
     }
 
     pub fn state(&self) -> RunState {
@@ -105,12 +114,12 @@ impl RunController {
         let mut zero = [0.0; 3];
         for (k, z) in zero.iter_mut().enumerate() {
             // Flagged samples (e.g. counts beyond the ADC) are no zero level.
-            let v: Vec<i32> = samples
+            let v = samples
                 .iter()
                 .filter(|s| s.flags == 0)
-                .map(|s| s.force_counts[k])
-                .collect();
-            *z = mean_sd(&v).map(|m| m.0).unwrap_or(0.0);
+                .map(|s| s.force_counts[k] as f64);
+            // The population rule, as the calibration's offsets have it.
+            *z = stats::mean_sd_population(v).map_or(0.0, |m| m.mean);
         }
         let mut units = self.station.units().clone();
         units.zero_counts = Some(zero);
@@ -296,7 +305,8 @@ impl RunController {
         }
         meta.status = RunStatus::Complete;
         meta.save(&dir)?;
-        index_in_db(&self.session, &dir, &meta);
+        self.warnings
+            .extend(index_in_db(&self.session, &dir, &meta));
         drop(lock);
         let _ = std::fs::remove_file(dir.join(LOCK_FILE));
         self.step(RunAction::Stop)?;
@@ -328,16 +338,14 @@ impl RunController {
     }
 }
 
-fn index_in_db(session: &SessionDir, dir: &Path, meta: &RunMeta) {
+/// Indexes the run in the data root's database; a warning for the
+/// operator when the index was rebuilt or could not be written.
+fn index_in_db(session: &SessionDir, dir: &Path, meta: &RunMeta) -> Option<String> {
     let db = session.data_root().join(DB_FILE);
     match Database::open(&db).and_then(|d| d.index_run(&session.path, dir, meta).map(|_| d)) {
-        Ok(d) => {
-            if let Some(w) = d.rebuilt {
-                eprintln!("warning: {w}");
-            }
-        }
+        Ok(d) => d.rebuilt,
         // The folder is the truth; a database failure must not lose a run.
-        Err(e) => eprintln!("warning: could not index the run in {}: {e}", db.display()),
+        Err(e) => Some(format!("could not index the run in {}: {e}", db.display())),
     }
 }
 
@@ -656,25 +664,26 @@ pub fn set_mean_window(dir: &Path, from_s: f64, to_s: f64) -> Result<MeanWindow,
     }
     let mut meta = RunMeta::load(dir)?;
     let sig = Signals::read(&dir.join(SIGNALS_FILE))?;
-    let r = stats::window(&sig.t_s, from_s, to_s);
-    if r.is_empty() {
+    let Some(st) = stats::window_stats(
+        &sig.t_s,
+        &sig.velocity_m_s,
+        &sig.force_total_n,
+        from_s,
+        to_s,
+    ) else {
         return Err(RunError::Data(format!(
-            "no samples between {from_s:.2} s and {to_s:.2} s"
+            "fewer than two samples between {from_s:.2} s and {to_s:.2} s"
         )));
-    }
-    let v = stats::mean_sd(sig.velocity_m_s[r.clone()].iter().copied());
-    let f = stats::mean_sd(sig.force_total_n[r.clone()].iter().copied());
-    let sd = v.map(|m| m.sd).unwrap_or(0.0);
-    let pt = peaks_and_troughs(&sig.velocity_m_s[r], sd.max(1e-6));
+    };
     let w = MeanWindow {
         from_s,
         to_s,
-        mean_velocity_m_s: v.map(|m| m.mean),
-        sd_velocity_m_s: v.map(|m| m.sd),
-        mean_force_n: f.map(|m| m.mean),
-        sd_force_n: f.map(|m| m.sd),
-        velocity_peaks: pt.iter().filter(|p| p.1).count(),
-        velocity_troughs: pt.iter().filter(|p| !p.1).count(),
+        mean_velocity_m_s: st.velocity.map(|m| m.mean),
+        sd_velocity_m_s: st.velocity.map(|m| m.sd),
+        mean_force_n: st.force.map(|m| m.mean),
+        sd_force_n: st.force.map(|m| m.sd),
+        velocity_peaks: st.velocity_extrema.iter().filter(|p| p.1).count(),
+        velocity_troughs: st.velocity_extrema.iter().filter(|p| !p.1).count(),
     };
     meta.mean_window = Some(w.clone());
     meta.save(dir)?;
@@ -699,10 +708,16 @@ pub enum OpenState {
 /// Opens a run folder; a run left in `recording` with no live recorder (the
 /// lock is free) is recovered from its stream files and marked so.
 pub fn open_run(dir: &Path) -> Result<(RunMeta, OpenState), RunError> {
+    open_run_with_warnings(dir).map(|(m, s, _)| (m, s))
+}
+
+/// [`open_run`], with the warnings for the operator that are not the
+/// run's own (the database's index rebuilt or not written).
+pub fn open_run_with_warnings(dir: &Path) -> Result<(RunMeta, OpenState, Vec<String>), RunError> {
     let mut meta = RunMeta::load(dir)?;
     match meta.status {
-        RunStatus::Complete => return Ok((meta, OpenState::Complete)),
-        RunStatus::Recovered => return Ok((meta, OpenState::Recovered)),
+        RunStatus::Complete => return Ok((meta, OpenState::Complete, Vec::new())),
+        RunStatus::Recovered => return Ok((meta, OpenState::Recovered, Vec::new())),
         RunStatus::Recording => {}
     }
     let lock_path = dir.join(LOCK_FILE);
@@ -711,10 +726,10 @@ pub fn open_run(dir: &Path) -> Result<(RunMeta, OpenState), RunError> {
     if let Ok(f) = File::open(&lock_path)
         && f.try_lock().is_err()
     {
-        return Ok((meta, OpenState::Recording));
+        return Ok((meta, OpenState::Recording, Vec::new()));
     }
     if !writable(dir) {
-        return recover_without_writing(dir, meta);
+        return recover_without_writing(dir, meta).map(|(m, s)| (m, s, Vec::new()));
     }
     // A crash leaves the recorder's reserve: its room is for what follows.
     crate::run::disk::remove_reserves(dir);
@@ -736,13 +751,14 @@ pub fn open_run(dir: &Path) -> Result<(RunMeta, OpenState), RunError> {
     }
     meta.save(dir)?;
     let _ = std::fs::remove_file(&lock_path);
+    let mut warnings = Vec::new();
     if let Some(session) = crate::run::db::absolute_path(dir).parent() {
         let s = SessionDir {
             path: session.to_path_buf(),
         };
-        index_in_db(&s, dir, &meta);
+        warnings.extend(index_in_db(&s, dir, &meta));
     }
-    Ok((meta, OpenState::RecoveredNow))
+    Ok((meta, OpenState::RecoveredNow, warnings))
 }
 
 /// Whether this process may create files in `dir`: asks the kernel

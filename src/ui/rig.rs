@@ -581,6 +581,9 @@ impl Worker {
                     };
                     self.last_sync = Some((m.sync.verified, text));
                 }
+                for w in self.ctl.take_warnings() {
+                    self.out.send(RigEvent::Info(format!("warning: {w}")));
+                }
                 self.out.send(RigEvent::Stopped(dir));
             }
             Err(e) => self.out.send(RigEvent::Info(e.to_string())),

@@ -31,23 +31,16 @@ pub struct SpanStats {
 }
 
 pub fn span_stats(run: &RunData, from_s: f64, to_s: f64) -> Option<SpanStats> {
-    let (a, b) = if from_s <= to_s {
-        (from_s, to_s)
-    } else {
-        (to_s, from_s)
-    };
     let sig = &run.sig;
-    let r = stats::window(&sig.t_s, a, b);
-    if r.len() < 2 {
-        return None;
-    }
-    let v = stats::mean_sd(sig.velocity_m_s[r.clone()].iter().copied());
-    let f = stats::mean_sd(sig.force_total_n[r.clone()].iter().copied());
-    let sd = v.map(|m| m.sd).unwrap_or(0.0);
-    let mut peaks = Vec::new();
-    let mut troughs = Vec::new();
-    for (i, is_peak) in stats::peaks_and_troughs(&sig.velocity_m_s[r.clone()], sd.max(1e-6)) {
-        let k = r.start + i;
+    let st = stats::window_stats(
+        &sig.t_s,
+        &sig.velocity_m_s,
+        &sig.force_total_n,
+        from_s,
+        to_s,
+    )?;
+    let (mut peaks, mut troughs) = (Vec::new(), Vec::new());
+    for (k, is_peak) in st.velocity_extrema {
         let p = [sig.t_s[k], sig.velocity_m_s[k]];
         if is_peak {
             peaks.push(p);
@@ -56,12 +49,12 @@ pub fn span_stats(run: &RunData, from_s: f64, to_s: f64) -> Option<SpanStats> {
         }
     }
     Some(SpanStats {
-        from_s: a,
-        to_s: b,
-        mean_velocity_m_s: v.map(|m| m.mean),
-        sd_velocity_m_s: v.map(|m| m.sd),
-        mean_force_n: f.map(|m| m.mean),
-        sd_force_n: f.map(|m| m.sd),
+        from_s: st.from_s,
+        to_s: st.to_s,
+        mean_velocity_m_s: st.velocity.map(|m| m.mean),
+        sd_velocity_m_s: st.velocity.map(|m| m.sd),
+        mean_force_n: st.force.map(|m| m.mean),
+        sd_force_n: st.force.map(|m| m.sd),
         peaks,
         troughs,
     })
