@@ -8,6 +8,7 @@
 
 pub mod config;
 pub mod controller;
+pub mod finish;
 pub mod imu;
 pub mod recorder;
 pub mod verify;
