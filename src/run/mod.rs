@@ -1,4 +1,4 @@
-//! Runs: the state machine, folders and files, calibration, the database,
+//! Runs: folders and files, their states, calibration, the database,
 //! the typed results record.
 
 pub mod calibration;
@@ -10,7 +10,7 @@ pub mod files;
 pub mod frame_time;
 pub mod imu;
 pub mod results;
+pub mod layout;
 pub mod signals;
 pub mod state;
 pub mod store;
-pub mod verify;
