@@ -1,7 +1,8 @@
 //! The application: owns the settings (persisted) apart from the live
 //! resources (the rig worker, loaded runs, textures), routes the rig's
 //! events, draws the tabs and the athlete window, keeps the frame-time
-//! histogram, and runs the scripted walk-through used for screenshots.
+//! histogram; the scripted walk-through for screenshots is in
+//! `walkthrough.rs`.
 
 use super::athlete::{self, AthleteState};
 use super::browser::{self, BrowserState};
@@ -13,6 +14,7 @@ use super::rig::{DeviceStatus, Rig, RigConfig, RigEvent};
 use super::rundata::{Job, LivePreview, RunData, load_run, poll_job};
 use super::settings::{STORAGE_KEY, Settings};
 use super::timing::FrameTimes;
+use super::walkthrough::Walkthrough;
 use crate::recorder::LiveBuffer;
 use crate::run::state::{RunAction, RunState};
 use crate::run::store::MeanWindow;
@@ -402,7 +404,7 @@ impl App {
         let root = self.settings.data_root.clone();
         self.browser.poll(&root, &ctx);
         if self.walkthrough.is_some() {
-            walkthrough_step(self);
+            super::walkthrough::step(self);
         }
         egui::Panel::top("tabs").show(ui, |ui| {
             ui.horizontal(|ui| {
@@ -511,264 +513,5 @@ impl eframe::App for App {
             }
             q.shutdown();
         }
-    }
-}
-
-pub fn save_png(path: &std::path::Path, img: &egui::ColorImage) -> Result<(), String> {
-    use plotters::prelude::*;
-    let [w, h] = img.size;
-    let rgb: Vec<u8> = img
-        .pixels
-        .iter()
-        .flat_map(|p| [p.r(), p.g(), p.b()])
-        .collect();
-    if let Some(d) = path.parent() {
-        std::fs::create_dir_all(d).map_err(|e| e.to_string())?;
-    }
-    let root = BitMapBackend::new(path, (w as u32, h as u32)).into_drawing_area();
-    let el = BitMapElement::with_owned_buffer((0, 0), (w as u32, h as u32), rgb)
-        .ok_or("bad screenshot buffer")?;
-    root.draw(&el).map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
-}
-
-/// The scripted walk-through (POOLSIDE_WALKTHROUGH=<dir>): calibrate,
-/// record three runs button by button, review the last on the feedback
-/// screen, overlay all three, open the athlete screen, take a screenshot
-/// of each, export, print the frame times and quit.
-pub struct Walkthrough {
-    pub dir: PathBuf,
-    step: u32,
-    since: Instant,
-    runs_done: usize,
-    pub runs: usize,
-    pub record_s: f64,
-}
-
-impl Walkthrough {
-    pub fn new(dir: PathBuf) -> Self {
-        Self {
-            dir,
-            step: 0,
-            since: Instant::now(),
-            runs_done: 0,
-            runs: 3,
-            record_s: 10.0,
-        }
-    }
-}
-
-/// Asks for a screenshot of `viewport`; it is saved off the UI thread.
-fn shot(app: &App, name: &str, viewport: egui::ViewportId) {
-    let Some(w) = &app.walkthrough else { return };
-    let path = w.dir.join(format!("{name}.png"));
-    app.ctx.send_viewport_cmd_to(
-        viewport,
-        egui::ViewportCommand::Screenshot(egui::ScreenshotCallback::new(move |img| {
-            std::thread::spawn(move || match save_png(&path, &img) {
-                Ok(()) => eprintln!("screenshot {}", path.display()),
-                Err(e) => eprintln!("screenshot {}: {e}", path.display()),
-            });
-        })),
-    );
-}
-
-fn walkthrough_step(app: &mut App) {
-    let Some(w) = app.walkthrough.as_ref() else {
-        return;
-    };
-    let (step, el) = (w.step, w.since.elapsed().as_secs_f64());
-    let record_s = w.record_s;
-    let next = |app: &mut App| {
-        if let Some(w) = app.walkthrough.as_mut() {
-            w.step += 1;
-            w.since = Instant::now();
-        }
-    };
-    let goto = |app: &mut App, s: u32| {
-        if let Some(w) = app.walkthrough.as_mut() {
-            w.step = s;
-            w.since = Instant::now();
-        }
-    };
-    let idle = app.busy.is_none();
-    let root = egui::ViewportId::ROOT;
-    app.ctx.request_repaint();
-    if app.athlete.open {
-        app.ctx.request_repaint_of(athlete::viewport_id());
-    }
-    match step {
-        // Devices up: calibrate with the simulated weights.
-        0 if app.rig_ready() && app.status.daq_connected && el > 2.0 => {
-            app.tab = Tab::Calibration;
-            app.settings.calibration_record_s = 1.0;
-            app.calib.auto_confirm = true;
-            calibration::start(app);
-            next(app);
-        }
-        1 if matches!(app.calib.stage, calibration::Stage::Done(_)) && idle && el > 1.0 => {
-            shot(app, "calibration", root);
-            next(app);
-        }
-        2 if el > 1.0 => {
-            app.tab = Tab::Operator;
-            app.settings.description = format!(
-                "UUS T1 trial {}",
-                app.walkthrough
-                    .as_ref()
-                    .map(|w| w.runs_done + 1)
-                    .unwrap_or(1)
-            );
-            operator::press(app, RunAction::AcquireZero);
-            next(app);
-        }
-        3 if app.run_state == RunState::Zeroed && idle && el > 0.5 => {
-            operator::press(app, RunAction::Arm);
-            next(app);
-        }
-        4 if app.run_state == RunState::Armed && el > 1.0 => {
-            if app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) {
-                shot(app, "operator-armed", root);
-            }
-            operator::press(app, RunAction::Trigger);
-            next(app);
-        }
-        5 if app.run_state == RunState::Recording => next(app),
-        6 if el > record_s * 0.75
-            // The first run is short (about ten kicks), for the
-            // Stop-to-results figure; the others long enough to race 15 m.
-            || (app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0)
-                && el > 4.5 * 0.75) =>
-        {
-            if app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) {
-                shot(app, "operator", root);
-            }
-            next(app);
-        }
-        7 if el > record_s * 0.25
-            || (app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) && el > 4.5 * 0.25) =>
-        {
-            operator::press(app, RunAction::Stop);
-            next(app);
-        }
-        8 if app.run_state == RunState::Stopped
-            && app.last_run_data.is_some()
-            && idle
-            && el > 1.0 =>
-        {
-            if app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0)
-                && let Some(r) = &app.last_run_data
-            {
-                let (a, b) = r.t_range();
-                let (x, y) = (a + 0.3 * (b - a), a + 0.7 * (b - a));
-                app.operator.traces.set_span(r, x, y);
-                shot(app, "operator-stopped", root);
-            }
-            next(app);
-        }
-        9 if el > 1.0 => {
-            operator::press(app, RunAction::Reset);
-            next(app);
-        }
-        10 if app.run_state == RunState::Idle && el > 0.5 => {
-            let w = app.walkthrough.as_mut().expect("walkthrough");
-            w.runs_done += 1;
-            if w.runs_done < w.runs {
-                goto(app, 2);
-            } else {
-                next(app);
-            }
-        }
-        // Review the last run on the feedback screen, once solved.
-        11 if app.feedback.run.is_some()
-            && (app.feedback.results.series.is_some() || el > 60.0)
-            && !app.solves.iter().any(|t| t.active()) =>
-        {
-            app.tab = Tab::Feedback;
-            if let Some(r) = &app.feedback.run {
-                let (a, b) = r.t_range();
-                app.feedback.traces.cursor_s = a + 0.55 * (b - a);
-                let (x, y) = (a + 0.3 * (b - a), a + 0.8 * (b - a));
-                app.feedback.traces.set_span(r, x, y);
-            }
-            next(app);
-        }
-        12 if el > 1.5 && app.feedback.shown_frame == app.feedback.wanted_frame => {
-            shot(app, "feedback", root);
-            if let Some(r) = &app.feedback.run {
-                let fig = super::export::FeedbackFigure::of(
-                    r,
-                    app.feedback.traces.cursor_s,
-                    app.feedback.traces.span,
-                );
-                let out = app.settings.export_dir();
-                let dir = r.dir.clone();
-                let id = r.meta.run_id.clone();
-                app.feedback.export = Some(Job::spawn("export", &app.ctx, move || {
-                    let mut v = fig.export(&out)?;
-                    v.extend(super::export::run_csv(&dir, &id, &out)?);
-                    v.push(super::export::video_clip(&dir, &id, &out)?);
-                    Ok(v)
-                }));
-            }
-            next(app);
-        }
-        // Overlay the three runs.
-        13 if app.feedback.export.is_none() && el > 1.0 => {
-            app.tab = Tab::Overlay;
-            let n = app.walkthrough.as_ref().map(|w| w.runs).unwrap_or(3);
-            // The two newest runs of this session and the newest of each
-            // other session (scripts/walkthrough.sh records a t2 run there).
-            let session = app.settings.session_dir();
-            let mut dirs: Vec<PathBuf> = Vec::new();
-            for e in app.browser.entries.iter().rev() {
-                let mine = e.session_dir == session;
-                let taken = dirs
-                    .iter()
-                    .filter(|d| d.starts_with(&e.session_dir))
-                    .count();
-                if dirs.len() < n && taken < if mine { 2 } else { 1 } {
-                    dirs.push(e.dir.clone());
-                }
-            }
-            app.overlay.selected = dirs;
-            app.overlay.align_on = overlay::AlignOn::FirstLed;
-            app.overlay.load_selected(&app.ctx.clone());
-            next(app);
-        }
-        14 if !app.overlay.aligned.is_empty() && el > 1.5 => {
-            shot(app, "overlay", root);
-            next(app);
-        }
-        15 if el > 1.0 => {
-            app.tab = Tab::Browser;
-            let out = app.settings.export_dir();
-            let entries = app.browser.entries.clone();
-            app.browser.export = Some(Job::spawn("export xlsx", &app.ctx, move || {
-                std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
-                let p = out.join("poolside-runs.xlsx");
-                super::export::database_xlsx(&entries, &p).map(|_| vec![p])
-            }));
-            next(app);
-        }
-        16 if el > 1.5 => {
-            shot(app, "browser", root);
-            app.tab = Tab::Feedback;
-            app.athlete.open = true;
-            eprintln!("walkthrough: athlete screen open");
-            next(app);
-        }
-        17 if el > 8.0 => {
-            shot(app, "athlete", athlete::viewport_id());
-            next(app);
-        }
-        // The athlete window answers the screenshot on its next paint.
-        18 if el > 6.0 => {
-            eprintln!("{}", app.report_timing());
-            app.ctx
-                .send_viewport_cmd_to(root, egui::ViewportCommand::Close);
-            next(app);
-        }
-        _ => {}
     }
 }

@@ -21,6 +21,7 @@ pub mod solver;
 pub mod timing;
 pub mod traces;
 pub mod verdict;
+pub mod walkthrough;
 
 use std::process::ExitCode;
 
