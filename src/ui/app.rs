@@ -10,7 +10,8 @@ use super::calibration::{self, CalibrationWizard};
 use super::feedback::{self, FeedbackState};
 use super::operator::{self, OperatorState};
 use super::overlay::{self, OverlayState};
-use super::rig::{DeviceStatus, Rig, RigConfig, RigEvent};
+use super::panel::{Command, PanelCtx};
+use super::rig::{DeviceStatus, Rig, RigCmd, RigConfig, RigEvent};
 use super::rundata::{Job, LivePreview, RunData, load_run, poll_job};
 use super::settings::{STORAGE_KEY, Settings};
 use super::timing::FrameTimes;
@@ -100,6 +101,26 @@ pub struct App {
     /// until the next run starts).
     pub write_failure: Option<crate::run::disk::WriteFailure>,
     ctx: egui::Context,
+    /// What the panels asked for this frame (applied after they ran).
+    commands: Vec<Command>,
+}
+
+/// The panels' view of the session, borrowed field by field from the app
+/// so that it can sit beside a `&mut` to one panel's own state.
+macro_rules! panel_ctx {
+    ($app:ident) => {
+        PanelCtx {
+            settings: &mut $app.settings,
+            run_state: $app.run_state,
+            busy: $app.busy.as_deref(),
+            has_rig: $app.rig.is_some(),
+            rig_ready: $app.rig.is_some() && $app.live.is_some(),
+            simulated: $app.simulated,
+            status: &$app.status,
+            solves: &$app.solves,
+            out: &mut $app.commands,
+        }
+    };
 }
 
 impl App {
@@ -141,6 +162,7 @@ impl App {
             digitiser: Default::default(),
             write_failure: None,
             ctx: ctx.clone(),
+            commands: Vec::new(),
         };
         if start_rig {
             app.start_rig();
@@ -434,11 +456,18 @@ impl App {
             Tab::Operator => operator::show(ui, self),
             Tab::Calibration => calibration::show(ui, self),
             Tab::Feedback => feedback::show(ui, self),
-            Tab::Overlay => overlay::show(ui, self),
+            Tab::Overlay => overlay::show(
+                ui,
+                &mut self.overlay,
+                &mut panel_ctx!(self),
+                &self.browser.entries,
+            ),
             Tab::Digitise => super::digitiser::show(ui, self),
-            Tab::Browser => browser::show(ui, self),
+            Tab::Browser => browser::show(ui, &mut self.browser, &mut panel_ctx!(self)),
         });
         athlete::show_viewport(&ctx, self);
+        let commands = std::mem::take(&mut self.commands);
+        self.apply(commands);
         let solving = self.solves.iter().any(|t| t.active());
         if self.recording()
             || self.run_state == RunState::Countdown
@@ -451,6 +480,51 @@ impl App {
         }
         let rec = self.recording();
         self.timing.add_ui(started.elapsed().as_secs_f64(), rec);
+    }
+
+    /// Does what the panels asked for, in their order.
+    fn apply(&mut self, commands: Vec<Command>) {
+        for c in commands {
+            match c {
+                Command::Press(a) => super::operator::press(self, a),
+                Command::Rig(c) => {
+                    if let Some(r) = &self.rig {
+                        r.send(c);
+                    }
+                }
+                Command::CalReply(c) => {
+                    if let Some(r) = &self.rig {
+                        r.cal_reply(c);
+                    }
+                }
+                Command::Led(on) => {
+                    if let Some(r) = &self.rig {
+                        r.send(RigCmd::Led(on));
+                        self.status.led = on;
+                    }
+                }
+                Command::Busy(b) => self.busy = Some(b),
+                Command::OpenInFeedback(dir) => self.open_in_feedback(dir),
+                Command::SaveMeanWindow { dir, from_s, to_s } => {
+                    self.save_mean_window(dir, from_s, to_s)
+                }
+                Command::Solve {
+                    dir,
+                    settings,
+                    since,
+                } => super::solver::submit(self, dir, settings, since),
+                Command::CancelSolve(job) => {
+                    if let Some(q) = &self.solver {
+                        q.cancel(job);
+                    }
+                }
+                Command::DismissWriteFailure => self.write_failure = None,
+                Command::RestartDevices => self.start_rig(),
+                Command::SwitchTab(t) => self.tab = t,
+                Command::Info(m) => self.info(m),
+                Command::Error(m) => self.error(m),
+            }
+        }
     }
 
     fn devices_settings(&mut self, ui: &mut egui::Ui) {

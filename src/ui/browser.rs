@@ -3,7 +3,7 @@
 //! (saved atomically to run.json and re-indexed), and move a run to the
 //! session's trash only after asking.
 
-use super::app::App;
+use super::panel::{Command, PanelCtx};
 use super::rundata::{Job, poll_job};
 use crate::model::results::{Figure, Results};
 use crate::run::db::{DB_FILE, Database};
@@ -135,36 +135,37 @@ impl BrowserState {
     }
 }
 
-pub fn show(ui: &mut egui::Ui, app: &mut App) {
+/// The runs list: filters, comments, trash, the database export; Open
+/// asks for the feedback screen.
+pub fn show(ui: &mut egui::Ui, b: &mut BrowserState, cx: &mut PanelCtx) {
     let ctx = ui.ctx().clone();
-    let root = app.settings.data_root.clone();
+    let root = cx.settings.data_root.clone();
     ui.horizontal(|ui| {
         ui.heading("Runs");
         ui.label(format!("in {}", root.display()));
         if ui.button("Refresh").clicked() {
-            app.browser.rescan(&root, &ctx);
+            b.rescan(&root, &ctx);
         }
-        if app.browser.scanning.is_some() {
+        if b.scanning.is_some() {
             super::busy_mark(ui);
         }
-        let out = app.settings.export_dir();
+        let out = cx.settings.export_dir();
         if ui
             .add_enabled(
-                app.browser.export.is_none(),
+                b.export.is_none(),
                 egui::Button::new("Export database (.xlsx)"),
             )
             .on_hover_text("one row per run with its headline figures")
             .clicked()
         {
-            let entries = app.browser.entries.clone();
-            app.browser.export = Some(Job::spawn("export xlsx", &ctx, move || {
+            let entries = b.entries.clone();
+            b.export = Some(Job::spawn("export xlsx", &ctx, move || {
                 std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
                 let p = out.join("poolside-runs.xlsx");
                 super::export::database_xlsx(&entries, &p).map(|_| vec![p])
             }));
         }
     });
-    let b = &mut app.browser;
     let mut sessions: Vec<String> = b.entries.iter().map(|e| e.session.clone()).collect();
     sessions.dedup();
     let mut athletes: Vec<String> = b
@@ -355,7 +356,7 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
         }
     }
     if let Some(d) = open {
-        app.open_in_feedback(d);
+        cx.send(Command::OpenInFeedback(d));
     }
 }
 

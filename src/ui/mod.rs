@@ -14,6 +14,7 @@ pub mod export;
 pub mod feedback;
 pub mod operator;
 pub mod overlay;
+pub mod panel;
 pub mod rig;
 pub mod rundata;
 pub mod settings;

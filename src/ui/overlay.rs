@@ -2,7 +2,8 @@
 //! chosen event, the distance integrated from it, and which run reaches a
 //! given distance first and by how much.
 
-use super::app::App;
+use super::browser::RunEntry;
+use super::panel::PanelCtx;
 use super::rundata::{Job, poll_job};
 use crate::run::store::{SIGNALS_FILE, Signals};
 use eframe::egui;
@@ -212,7 +213,8 @@ const COLORS: [egui::Color32; 6] = [
     egui::Color32::from_rgb(20, 150, 160),
 ];
 
-pub fn show(ui: &mut egui::Ui, app: &mut App) {
+/// `runs` are the runs the browser found (the ones to tick).
+pub fn show(ui: &mut egui::Ui, o: &mut OverlayState, cx: &mut PanelCtx, runs: &[RunEntry]) {
     let ctx = ui.ctx().clone();
     egui::Panel::left("overlay-runs")
         .resizable(true)
@@ -223,8 +225,8 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
             egui::ScrollArea::vertical()
                 .max_height(ui.available_height() - 40.0)
                 .show(ui, |ui| {
-                    for e in &app.browser.entries {
-                        let mut on = app.overlay.selected.contains(&e.dir);
+                    for e in runs {
+                        let mut on = o.selected.contains(&e.dir);
                         let text = format!(
                             "{} · {} · {}",
                             e.meta.run_id,
@@ -237,34 +239,34 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
                         );
                         if ui.checkbox(&mut on, text).changed() {
                             if on {
-                                app.overlay.selected.push(e.dir.clone());
+                                o.selected.push(e.dir.clone());
                             } else {
-                                app.overlay.selected.retain(|d| d != &e.dir);
+                                o.selected.retain(|d| d != &e.dir);
                             }
                         }
                     }
                 });
             if ui
                 .add_enabled(
-                    !app.overlay.selected.is_empty() && app.overlay.loading.is_none(),
+                    !o.selected.is_empty() && o.loading.is_none(),
                     egui::Button::new("Overlay the ticked runs"),
                 )
                 .clicked()
             {
-                app.overlay.load_selected(&ctx);
+                o.load_selected(&ctx);
             }
         });
-    let (mark, target) = (app.settings.overlay_mark_m, app.settings.overlay_target_m);
-    app.overlay.update(mark, target);
+    let (mark, target) = (cx.settings.overlay_mark_m, cx.settings.overlay_target_m);
+    o.update(mark, target);
     egui::CentralPanel::default().show(ui, |ui| {
         ui.horizontal(|ui| {
             ui.label("Align on");
             for a in [AlignOn::Start, AlignOn::FirstLed, AlignOn::DistanceMark] {
-                ui.selectable_value(&mut app.overlay.align_on, a, a.label());
+                ui.selectable_value(&mut o.align_on, a, a.label());
             }
-            if app.overlay.align_on == AlignOn::DistanceMark {
+            if o.align_on == AlignOn::DistanceMark {
                 ui.add(
-                    egui::DragValue::new(&mut app.settings.overlay_mark_m)
+                    egui::DragValue::new(&mut cx.settings.overlay_mark_m)
                         .range(0.0..=100.0)
                         .suffix(" m"),
                 );
@@ -272,15 +274,14 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
             ui.separator();
             ui.label("Race to");
             ui.add(
-                egui::DragValue::new(&mut app.settings.overlay_target_m)
+                egui::DragValue::new(&mut cx.settings.overlay_target_m)
                     .range(0.5..=200.0)
                     .suffix(" m"),
             );
-            if app.overlay.loading.is_some() {
+            if o.loading.is_some() {
                 super::busy_mark(ui);
             }
         });
-        let o = &app.overlay;
         if let Some(e) = &o.error {
             ui.colored_label(egui::Color32::RED, e);
         }
