@@ -8,11 +8,11 @@ use super::athlete::{self, AthleteState};
 use super::browser::{self, BrowserState};
 use super::calibration::{self, CalibrationWizard};
 use super::feedback::{self, FeedbackState};
-use super::operator::{self, OperatorState};
+use super::operator::{self, OperatorFeed, OperatorState};
 use super::overlay::{self, OverlayState};
 use super::panel::{Command, PanelCtx};
 use super::rig::{DeviceStatus, Rig, RigCmd, RigConfig, RigEvent};
-use super::rundata::{Job, LivePreview, RunData, load_run, poll_job};
+use super::rundata::{Job, RunData, load_run, poll_job};
 use super::settings::{STORAGE_KEY, Settings};
 use super::timing::FrameTimes;
 use super::walkthrough::Walkthrough;
@@ -74,7 +74,6 @@ pub struct App {
     pub overlay: OverlayState,
     pub browser: BrowserState,
     pub athlete: AthleteState,
-    pub preview: LivePreview,
     pub last_run: Option<PathBuf>,
     pub last_run_data: Option<RunData>,
     last_run_job: Option<Job<Result<RunData, String>>>,
@@ -139,13 +138,12 @@ impl App {
             status: DeviceStatus::default(),
             messages: VecDeque::new(),
             tab: Tab::Operator,
-            operator: OperatorState::default(),
+            operator: OperatorState::new(ctx),
             calib: CalibrationWizard::default(),
             feedback: FeedbackState::default(),
             overlay: OverlayState::default(),
             browser: BrowserState::default(),
             athlete: AthleteState::default(),
-            preview: LivePreview::new(ctx),
             last_run: None,
             last_run_data: None,
             last_run_job: None,
@@ -246,7 +244,7 @@ impl App {
                 }
             ));
             if recording {
-                super::operator::press(self, RunAction::Stop);
+                self.press(RunAction::Stop);
             }
         }
         if let Some((_, was_recording)) = self.signal_stop {
@@ -255,6 +253,35 @@ impl App {
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             }
             ctx.request_repaint_after(std::time::Duration::from_millis(50));
+        }
+    }
+
+    /// A run button (or the script, or a stop signal) asks for `a`.
+    pub fn press(&mut self, a: RunAction) {
+        let Some(rig) = &self.rig else { return };
+        match a {
+            RunAction::Calibrate => self.tab = Tab::Calibration,
+            RunAction::AcquireZero => rig.send(RigCmd::AcquireZero(self.settings.zero_s)),
+            RunAction::Arm => rig.send(RigCmd::Arm),
+            RunAction::Trigger => {
+                if let Err(e) =
+                    crate::run::store::validate_athlete_id(self.settings.athlete_id.trim())
+                {
+                    self.error(e.to_string());
+                    return;
+                }
+                rig.send(RigCmd::AutoLed(self.settings.auto_led));
+                rig.send(RigCmd::Trigger {
+                    countdown_s: self.settings.countdown_s,
+                    setup: operator::setup_of(&self.settings),
+                });
+            }
+            RunAction::Stop => {
+                self.stop_pressed = Some(Instant::now());
+                rig.send(RigCmd::Stop);
+            }
+            RunAction::Reset => rig.send(RigCmd::Reset),
+            RunAction::CountdownDone | RunAction::MeanWindow => {}
         }
     }
 
@@ -453,7 +480,18 @@ impl App {
             }
         });
         egui::CentralPanel::default().show(ui, |ui| match self.tab {
-            Tab::Operator => operator::show(ui, self),
+            Tab::Operator => {
+                let feed = OperatorFeed {
+                    live: self.live.as_deref(),
+                    imu_live: self.imu_live.as_ref(),
+                    has_last_run: self.last_run.is_some(),
+                    last_run: self.last_run_data.as_ref(),
+                    countdown_until: self.countdown_until,
+                    recording_since: self.recording_since,
+                    write_failure: self.write_failure.as_ref(),
+                };
+                operator::show(ui, &mut self.operator, &mut panel_ctx!(self), feed)
+            }
             Tab::Calibration => calibration::show(ui, self),
             Tab::Feedback => feedback::show(ui, self),
             Tab::Overlay => overlay::show(
@@ -486,7 +524,7 @@ impl App {
     fn apply(&mut self, commands: Vec<Command>) {
         for c in commands {
             match c {
-                Command::Press(a) => super::operator::press(self, a),
+                Command::Press(a) => self.press(a),
                 Command::Rig(c) => {
                     if let Some(r) = &self.rig {
                         r.send(c);

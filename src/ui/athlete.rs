@@ -135,7 +135,7 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
     let video_h = avail.y * 0.62;
     let ctx = ui.ctx().clone();
     let tex = if live {
-        app.preview.texture.clone()
+        app.operator.preview.texture.clone()
     } else {
         match (&mut app.feedback.frames, app.feedback.wanted_frame) {
             (Some(c), Some(w)) => c.get(&ctx, w, 0).map(|x| x.1),

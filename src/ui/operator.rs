@@ -2,11 +2,15 @@
 //! buttons in iDAQ's order, the LED, live traces while recording, and the
 //! last run with the mean-window tool after Stop.
 
-use super::app::App;
+use super::panel::{Command, PanelCtx};
 use super::rig::{DeviceStatus, RigCmd};
+use super::rundata::{LivePreview, RunData};
+use super::settings::Settings;
 use super::traces::{self, FORCE_COLOR, VELOCITY_COLOR};
 use crate::recorder::LiveBuffer;
 use crate::run::controller::RunSetup;
+use crate::run::disk::WriteFailure;
+use crate::run::imu::SharedImuLive;
 use crate::run::state::{RunAction, RunState};
 use eframe::egui;
 use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
@@ -141,23 +145,50 @@ const IMU_COLORS: [egui::Color32; 4] = [
     egui::Color32::from_rgb(200, 40, 90),
 ];
 
-#[derive(Default)]
 pub struct OperatorState {
     pub live: LiveTrace,
+    /// The newest camera frame, decoded off the UI thread.
+    pub preview: LivePreview,
     pub traces: traces::TraceState,
     pub demo_rig_note: bool,
 }
 
+impl OperatorState {
+    pub fn new(ctx: &egui::Context) -> Self {
+        Self {
+            live: LiveTrace::default(),
+            preview: LivePreview::new(ctx),
+            traces: traces::TraceState::default(),
+            demo_rig_note: false,
+        }
+    }
+}
+
+/// What the operator screen shows beyond its own state and the session.
+pub struct OperatorFeed<'a> {
+    /// The recorder's live buffer, once the devices are up.
+    pub live: Option<&'a Mutex<LiveBuffer>>,
+    /// The recording IMUs' live traces.
+    pub imu_live: Option<&'a SharedImuLive>,
+    /// A run was stopped (its folder is known).
+    pub has_last_run: bool,
+    /// The stopped run, once loaded.
+    pub last_run: Option<&'a RunData>,
+    pub countdown_until: Option<Instant>,
+    pub recording_since: Option<Instant>,
+    /// A write failed in the last run.
+    pub write_failure: Option<&'a WriteFailure>,
+}
+
 /// One run button, enabled only when the run state allows it.
-fn run_button(ui: &mut egui::Ui, app: &App, a: RunAction) -> bool {
-    let enabled = app.rig_ready() && app.busy.is_none() && app.run_state.allows(a);
+fn run_button(ui: &mut egui::Ui, cx: &PanelCtx, a: RunAction) -> bool {
+    let enabled = cx.rig_ready && cx.busy.is_none() && cx.run_state.allows(a);
     let b = egui::Button::new(egui::RichText::new(a.label()).size(16.0))
         .min_size(egui::vec2(110.0, 34.0));
     ui.add_enabled(enabled, b).clicked()
 }
 
-pub fn setup_of(app: &App) -> RunSetup {
-    let s = &app.settings;
+pub fn setup_of(s: &Settings) -> RunSetup {
     RunSetup {
         athlete_id: s.athlete_id.trim().to_string(),
         description: s.description.clone(),
@@ -165,32 +196,6 @@ pub fn setup_of(app: &App) -> RunSetup {
         tow_speed_m_s: s.tow_speed_m_s,
         simulated: s.simulate,
         simulation: None,
-    }
-}
-
-pub fn press(app: &mut App, a: RunAction) {
-    let Some(rig) = &app.rig else { return };
-    match a {
-        RunAction::Calibrate => app.tab = super::app::Tab::Calibration,
-        RunAction::AcquireZero => rig.send(RigCmd::AcquireZero(app.settings.zero_s)),
-        RunAction::Arm => rig.send(RigCmd::Arm),
-        RunAction::Trigger => {
-            if let Err(e) = crate::run::store::validate_athlete_id(app.settings.athlete_id.trim()) {
-                app.error(e.to_string());
-                return;
-            }
-            rig.send(RigCmd::AutoLed(app.settings.auto_led));
-            rig.send(RigCmd::Trigger {
-                countdown_s: app.settings.countdown_s,
-                setup: setup_of(app),
-            });
-        }
-        RunAction::Stop => {
-            app.stop_pressed = Some(std::time::Instant::now());
-            rig.send(RigCmd::Stop);
-        }
-        RunAction::Reset => rig.send(RigCmd::Reset),
-        RunAction::CountdownDone | RunAction::MeanWindow => {}
     }
 }
 
@@ -335,12 +340,12 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
     }
 }
 
-fn run_form(ui: &mut egui::Ui, app: &mut App) {
+fn run_form(ui: &mut egui::Ui, cx: &mut PanelCtx) {
     ui.heading("Run");
-    let editable = !matches!(app.run_state, RunState::Recording | RunState::Countdown);
+    let editable = !matches!(cx.run_state, RunState::Recording | RunState::Countdown);
     ui.add_enabled_ui(editable, |ui| {
         egui::Grid::new("run-form").num_columns(2).show(ui, |ui| {
-            let s = &mut app.settings;
+            let s = &mut *cx.settings;
             let l = ui.label("Athlete ID");
             ui.add(egui::TextEdit::singleline(&mut s.athlete_id).desired_width(160.0))
                 .labelled_by(l.id);
@@ -393,13 +398,13 @@ fn run_form(ui: &mut egui::Ui, app: &mut App) {
             ui.end_row();
         });
     });
-    ui.label(format!("Session: {}", app.settings.session_dir().display()));
+    ui.label(format!("Session: {}", cx.settings.session_dir().display()));
 }
 
 /// A failed write in the last run (red, until the next run starts), and
 /// before a run a disk with less room than a run needs (orange).
-fn disk_banners(ui: &mut egui::Ui, app: &mut App) {
-    if let Some(f) = &app.write_failure {
+fn disk_banners(ui: &mut egui::Ui, cx: &mut PanelCtx, feed: &OperatorFeed) {
+    if let Some(f) = feed.write_failure {
         let text = format!(
             "WRITE FAILED: {}: {} at {:.2} s. The run was stopped and saved as cut; everything written before is kept ({}). Free space or change the data folder before the next run.",
             f.file,
@@ -417,13 +422,13 @@ fn disk_banners(ui: &mut egui::Ui, app: &mut App) {
                         egui::RichText::new(text).strong(),
                     );
                     if ui.button("Dismiss").clicked() {
-                        app.write_failure = None;
+                        cx.send(Command::DismissWriteFailure);
                     }
                 });
             });
     }
-    if app.run_state != RunState::Recording
-        && let Some(w) = &app.status.disk_warning
+    if cx.run_state != RunState::Recording
+        && let Some(w) = &cx.status.disk_warning
     {
         egui::Frame::new()
             .fill(egui::Color32::from_rgb(255, 235, 200))
@@ -437,26 +442,26 @@ fn disk_banners(ui: &mut egui::Ui, app: &mut App) {
     }
 }
 
-pub fn show(ui: &mut egui::Ui, app: &mut App) {
+pub fn show(ui: &mut egui::Ui, op: &mut OperatorState, cx: &mut PanelCtx, feed: OperatorFeed) {
     egui::Panel::left("operator-left")
         .resizable(true)
         .default_size(340.0)
         .max_size(420.0)
         .show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| {
-                device_status(ui, &app.status, app.simulated);
+                device_status(ui, cx.status, cx.simulated);
                 ui.separator();
-                run_form(ui, app);
+                run_form(ui, cx);
             });
         });
     egui::CentralPanel::default().show(ui, |ui| {
-        disk_banners(ui, app);
-        buttons_row(ui, app);
+        disk_banners(ui, cx, &feed);
+        buttons_row(ui, cx, &feed);
         ui.separator();
         if matches!(
-            app.run_state,
+            cx.run_state,
             RunState::Armed | RunState::Countdown | RunState::Recording
-        ) || app.settings.tow_speed_m_s.is_some()
+        ) || cx.settings.tow_speed_m_s.is_some()
         {
             egui::Frame::new()
                 .fill(egui::Color32::from_rgb(255, 235, 200))
@@ -471,28 +476,28 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
                     );
                 });
         }
-        let stopped_run = app.run_state == RunState::Stopped && app.last_run.is_some();
+        let stopped_run = cx.run_state == RunState::Stopped && feed.has_last_run;
         if stopped_run {
-            last_run_view(ui, app);
+            last_run_view(ui, op, cx, feed.last_run);
         } else {
-            live_view(ui, app);
+            live_view(ui, op, cx, &feed);
         }
     });
 }
 
-fn buttons_row(ui: &mut egui::Ui, app: &mut App) {
+fn buttons_row(ui: &mut egui::Ui, cx: &mut PanelCtx, feed: &OperatorFeed) {
     ui.horizontal(|ui| {
         let mut pressed = None;
         for a in RunAction::BUTTONS {
-            if run_button(ui, app, a) {
+            if run_button(ui, cx, a) {
                 pressed = Some(a);
             }
         }
         if let Some(a) = pressed {
-            press(app, a);
+            cx.send(Command::Press(a));
         }
         ui.separator();
-        let led_on = app.status.led;
+        let led_on = cx.status.led;
         let led = egui::Button::new(
             egui::RichText::new(if led_on { "LED on" } else { "LED" }).size(16.0),
         )
@@ -502,29 +507,26 @@ fn buttons_row(ui: &mut egui::Ui, app: &mut App) {
             egui::Color32::from_gray(70)
         })
         .min_size(egui::vec2(70.0, 34.0));
-        if ui.add_enabled(app.rig_ready(), led).clicked()
-            && let Some(r) = &app.rig
-        {
-            r.send(RigCmd::Led(!led_on));
-            app.status.led = !led_on;
+        if ui.add_enabled(cx.rig_ready, led).clicked() {
+            cx.send(Command::Led(!led_on));
         }
         if ui
-            .checkbox(&mut app.settings.auto_led, "auto flash")
+            .checkbox(&mut cx.settings.auto_led, "auto flash")
             .on_hover_text("random LED flashes while recording, for the video sync check")
             .changed()
-            && let Some(r) = &app.rig
         {
-            r.send(RigCmd::AutoLed(app.settings.auto_led));
+            let on = cx.settings.auto_led;
+            cx.send(Command::Rig(RigCmd::AutoLed(on)));
         }
     });
     ui.horizontal(|ui| {
         ui.label(
-            egui::RichText::new(format!("State: {}", app.run_state.describe()))
+            egui::RichText::new(format!("State: {}", cx.run_state.describe()))
                 .size(18.0)
                 .strong(),
         );
-        if let Some(until) = app.countdown_until
-            && app.run_state == RunState::Countdown
+        if let Some(until) = feed.countdown_until
+            && cx.run_state == RunState::Countdown
         {
             let left = until
                 .saturating_duration_since(Instant::now())
@@ -536,11 +538,11 @@ fn buttons_row(ui: &mut egui::Ui, app: &mut App) {
             );
             ui.ctx().request_repaint();
         }
-        if app.run_state == RunState::Recording {
+        if cx.run_state == RunState::Recording {
             ui.label(
                 egui::RichText::new(format!(
                     "REC {:.1} s",
-                    app.recording_since
+                    feed.recording_since
                         .map(|t| t.elapsed().as_secs_f64())
                         .unwrap_or(0.0)
                 ))
@@ -548,21 +550,21 @@ fn buttons_row(ui: &mut egui::Ui, app: &mut App) {
                 .color(egui::Color32::RED),
             );
         }
-        if let Some(b) = &app.busy {
+        if let Some(b) = cx.busy {
             super::busy_mark(ui);
             ui.label(b);
         }
     });
 }
 
-fn live_view(ui: &mut egui::Ui, app: &mut App) {
-    if let Some(live) = &app.live {
-        app.operator.live.ingest(live);
+fn live_view(ui: &mut egui::Ui, op: &mut OperatorState, cx: &PanelCtx, feed: &OperatorFeed) {
+    if let Some(live) = feed.live {
+        op.live.ingest(live);
     }
     let ctx = ui.ctx().clone();
-    app.preview.update(&ctx, app.operator.live.frame.clone());
-    let w = app.settings.live_window_s;
-    let lt = &app.operator.live;
+    op.preview.update(&ctx, op.live.frame.clone());
+    let w = cx.settings.live_window_s;
+    let lt = &op.live;
     ui.horizontal(|ui| {
         ui.label(format!(
             "live: {} samples · velocity {} m/s",
@@ -578,9 +580,8 @@ fn live_view(ui: &mut egui::Ui, app: &mut App) {
         ui.vertical(|ui| {
             ui.set_width(plot_w);
             // The IMUs' traces, copied out under the lock, window only.
-            let imu: Vec<(String, Vec<[f64; 2]>)> = app
+            let imu: Vec<(String, Vec<[f64; 2]>)> = feed
                 .imu_live
-                .as_ref()
                 .and_then(|l| l.lock().ok())
                 .map(|l| {
                     l.rotation_deg
@@ -655,14 +656,14 @@ fn live_view(ui: &mut egui::Ui, app: &mut App) {
         });
         ui.vertical(|ui| {
             ui.strong("Camera");
-            if let Some(tex) = &app.preview.texture {
+            if let Some(tex) = &op.preview.texture {
                 let size = tex.size_vec2();
                 let wmax = ui.available_width().min(size.x);
                 ui.add(
                     egui::Image::new(tex)
                         .fit_to_exact_size(egui::vec2(wmax, wmax * size.y / size.x)),
                 );
-                if let Some(t) = app.preview.shown_t {
+                if let Some(t) = op.preview.shown_t {
                     ui.label(format!("frame at {t:.2} s"));
                 }
             } else {
@@ -670,13 +671,18 @@ fn live_view(ui: &mut egui::Ui, app: &mut App) {
             }
         });
     });
-    if app.run_state == RunState::Recording || app.live.is_some() {
+    if cx.run_state == RunState::Recording || feed.live.is_some() {
         ui.ctx().request_repaint();
     }
 }
 
-fn last_run_view(ui: &mut egui::Ui, app: &mut App) {
-    let Some(run) = app.last_run_data.as_ref() else {
+fn last_run_view(
+    ui: &mut egui::Ui,
+    op: &mut OperatorState,
+    cx: &mut PanelCtx,
+    last_run: Option<&RunData>,
+) {
+    let Some(run) = last_run else {
         ui.horizontal(|ui| {
             super::busy_mark(ui);
             ui.label("opening the last run…");
@@ -704,24 +710,20 @@ fn last_run_view(ui: &mut egui::Ui, app: &mut App) {
     let dir = run.dir.clone();
     let mut review = false;
     ui.horizontal(|ui| {
-        ui.toggle_value(
-            &mut app.operator.traces.span_tool,
-            "Mean window (drag a span)",
-        );
+        ui.toggle_value(&mut op.traces.span_tool, "Mean window (drag a span)");
         review = ui.button("Review on the feedback screen").clicked();
     });
     if review {
-        app.open_in_feedback(dir);
+        cx.send(Command::OpenInFeedback(dir));
         return;
     }
-    if let Some(s) = &app.operator.traces.stats {
+    if let Some(s) = &op.traces.stats {
         traces::stats_grid(ui, s);
     }
     let h = ui.available_height() - 8.0;
-    let run = app.last_run_data.as_ref().expect("checked above");
-    traces::show(ui, "operator-last", run, &mut app.operator.traces, h, None);
-    if let Some((a, b)) = app.operator.traces.span_done.take() {
+    traces::show(ui, "operator-last", run, &mut op.traces, h, None);
+    if let Some((from_s, to_s)) = op.traces.span_done.take() {
         let dir = run.dir.clone();
-        app.save_mean_window(dir, a, b);
+        cx.send(Command::SaveMeanWindow { dir, from_s, to_s });
     }
 }

@@ -6,7 +6,6 @@
 use super::app::{App, Tab};
 use super::athlete;
 use super::calibration;
-use super::operator;
 use super::overlay;
 use super::rundata::Job;
 use crate::run::state::{RunAction, RunState};
@@ -120,18 +119,18 @@ pub fn step(app: &mut App) {
                     .map(|w| w.runs_done + 1)
                     .unwrap_or(1)
             );
-            operator::press(app, RunAction::AcquireZero);
+            app.press(RunAction::AcquireZero);
             next(app);
         }
         3 if app.run_state == RunState::Zeroed && idle && el > 0.5 => {
-            operator::press(app, RunAction::Arm);
+            app.press(RunAction::Arm);
             next(app);
         }
         4 if app.run_state == RunState::Armed && el > 1.0 => {
             if app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) {
                 shot(app, "operator-armed", root);
             }
-            operator::press(app, RunAction::Trigger);
+            app.press(RunAction::Trigger);
             next(app);
         }
         5 if app.run_state == RunState::Recording => next(app),
@@ -149,7 +148,7 @@ pub fn step(app: &mut App) {
         7 if el > record_s * 0.25
             || (app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) && el > 4.5 * 0.25) =>
         {
-            operator::press(app, RunAction::Stop);
+            app.press(RunAction::Stop);
             next(app);
         }
         8 if app.run_state == RunState::Stopped
@@ -168,7 +167,7 @@ pub fn step(app: &mut App) {
             next(app);
         }
         9 if el > 1.0 => {
-            operator::press(app, RunAction::Reset);
+            app.press(RunAction::Reset);
             next(app);
         }
         10 if app.run_state == RunState::Idle && el > 0.5 => {
