@@ -256,6 +256,12 @@ impl App {
         }
     }
 
+    /// Starts the calibration wizard as its Start button does (the
+    /// walk-through); the rig gets the request after this frame's panels.
+    pub fn start_calibration(&mut self) {
+        calibration::start(&mut self.calib, &mut panel_ctx!(self));
+    }
+
     /// A run button (or the script, or a stop signal) asks for `a`.
     pub fn press(&mut self, a: RunAction) {
         let Some(rig) = &self.rig else { return };
@@ -492,7 +498,7 @@ impl App {
                 };
                 operator::show(ui, &mut self.operator, &mut panel_ctx!(self), feed)
             }
-            Tab::Calibration => calibration::show(ui, self),
+            Tab::Calibration => calibration::show(ui, &mut self.calib, &mut panel_ctx!(self)),
             Tab::Feedback => feedback::show(ui, self),
             Tab::Overlay => overlay::show(
                 ui,

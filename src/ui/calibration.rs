@@ -6,7 +6,7 @@
 //! operator's "done". In demo mode that answer also moves the simulated
 //! weights (the operator's hands).
 
-use super::app::App;
+use super::panel::{Command, PanelCtx};
 use super::rig::{CalReply, RigCmd};
 use crate::run::calibration::{DEFAULT_G_M_S2, ForceCalibration};
 use crate::run::controller::{CalibrationOutcome, CalibrationStep};
@@ -74,37 +74,37 @@ fn describe(s: CalibrationStep) -> String {
     }
 }
 
-pub fn confirm(app: &mut App) {
-    if let Stage::Instruct(step) = app.calib.stage.clone()
-        && let Some(r) = &app.rig
+/// The operator's Done for the step on screen.
+pub fn confirm(wiz: &mut CalibrationWizard, cx: &mut PanelCtx) {
+    if let Stage::Instruct(step) = wiz.stage.clone()
+        && cx.has_rig
     {
-        r.cal_reply(CalReply::Done);
-        app.calib.stage = Stage::Recording(step, Instant::now());
+        cx.send(Command::CalReply(CalReply::Done));
+        wiz.stage = Stage::Recording(step, Instant::now());
     }
 }
 
-pub fn start(app: &mut App) {
-    let Some(r) = &app.rig else { return };
-    app.calib.steps_done.clear();
-    app.calib.stage = Stage::Recording(CalibrationStep::Unload, Instant::now());
-    r.send(RigCmd::Calibrate {
-        mass_kg: app.settings.calibration_mass_kg,
-        record_s: app.settings.calibration_record_s,
-        demo_rig_kg: if app.simulated {
-            app.calib.demo_rig_kg
-        } else {
-            None
-        },
-    });
+/// Asks the rig to calibrate with the masses and times on the form.
+pub fn start(wiz: &mut CalibrationWizard, cx: &mut PanelCtx) {
+    if !cx.has_rig {
+        return;
+    }
+    wiz.steps_done.clear();
+    wiz.stage = Stage::Recording(CalibrationStep::Unload, Instant::now());
+    cx.send(Command::Rig(RigCmd::Calibrate {
+        mass_kg: cx.settings.calibration_mass_kg,
+        record_s: cx.settings.calibration_record_s,
+        demo_rig_kg: if cx.simulated { wiz.demo_rig_kg } else { None },
+    }));
     // The controller asks for the first step at once.
-    app.calib.stage = Stage::Setup;
-    app.calib.steps_done.clear();
-    app.busy = Some("Calibrating…".into());
+    wiz.stage = Stage::Setup;
+    wiz.steps_done.clear();
+    cx.send(Command::Busy("Calibrating…".into()));
 }
 
-fn scan_files(app: &mut App) {
+fn scan_files(wiz: &mut CalibrationWizard, data_root: &std::path::Path) {
     let mut v = Vec::new();
-    if let Ok(rd) = std::fs::read_dir(&app.settings.data_root) {
+    if let Ok(rd) = std::fs::read_dir(data_root) {
         for s in rd.flatten() {
             if let Ok(c) = std::fs::read_dir(s.path().join("calibration")) {
                 v.extend(
@@ -117,16 +117,16 @@ fn scan_files(app: &mut App) {
     }
     v.sort();
     v.reverse();
-    app.calib.files = v;
-    app.calib.files_scanned = true;
+    wiz.files = v;
+    wiz.files_scanned = true;
 }
 
-pub fn show(ui: &mut egui::Ui, app: &mut App) {
-    if !app.calib.files_scanned {
-        scan_files(app);
+pub fn show(ui: &mut egui::Ui, wiz: &mut CalibrationWizard, cx: &mut PanelCtx) {
+    if !wiz.files_scanned {
+        scan_files(wiz, &cx.settings.data_root);
     }
-    if app.calib.auto_confirm && matches!(app.calib.stage, Stage::Instruct(_)) {
-        confirm(app);
+    if wiz.auto_confirm && matches!(wiz.stage, Stage::Instruct(_)) {
+        confirm(wiz, cx);
     }
     ui.heading("Calibration");
     ui.label(
@@ -134,15 +134,15 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
          then a verification run with the weight on the tow rig: it must read m·g within 0.5 %.",
     );
     ui.separator();
-    let can_start = app.rig_ready()
-        && app.busy.is_none()
-        && app.run_state.allows(RunAction::Calibrate)
-        && !app.calib.active();
+    let can_start = cx.rig_ready
+        && cx.busy.is_none()
+        && cx.run_state.allows(RunAction::Calibrate)
+        && !wiz.active();
     egui::Grid::new("cal-setup").num_columns(2).show(ui, |ui| {
         ui.label("Calibration mass");
         ui.add_enabled(
             can_start,
-            egui::DragValue::new(&mut app.settings.calibration_mass_kg)
+            egui::DragValue::new(&mut cx.settings.calibration_mass_kg)
                 .range(0.5..=200.0)
                 .speed(0.1)
                 .suffix(" kg"),
@@ -151,40 +151,37 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
         ui.label("Expected load");
         ui.label(format!(
             "{:.1} N (g = {DEFAULT_G_M_S2} m/s²)",
-            app.settings.calibration_mass_kg * DEFAULT_G_M_S2
+            cx.settings.calibration_mass_kg * DEFAULT_G_M_S2
         ));
         ui.end_row();
         ui.label("Each recording");
         ui.add_enabled(
             can_start,
-            egui::DragValue::new(&mut app.settings.calibration_record_s)
+            egui::DragValue::new(&mut cx.settings.calibration_record_s)
                 .range(0.2..=60.0)
                 .suffix(" s"),
         );
         ui.end_row();
-        if app.simulated {
+        if cx.simulated {
             ui.label("Demo: weight really on the rig");
             ui.horizontal(|ui| {
-                let mut other = app.calib.demo_rig_kg.is_some();
+                let mut other = wiz.demo_rig_kg.is_some();
                 ui.checkbox(&mut other, "different weight for the verification");
                 if other {
-                    let mut kg = app
-                        .calib
-                        .demo_rig_kg
-                        .unwrap_or(app.settings.calibration_mass_kg);
+                    let mut kg = wiz.demo_rig_kg.unwrap_or(cx.settings.calibration_mass_kg);
                     ui.add(egui::DragValue::new(&mut kg).speed(0.01).suffix(" kg"));
-                    app.calib.demo_rig_kg = Some(kg);
+                    wiz.demo_rig_kg = Some(kg);
                 } else {
-                    app.calib.demo_rig_kg = None;
+                    wiz.demo_rig_kg = None;
                 }
             });
             ui.end_row();
         }
     });
-    if !app.run_state.allows(RunAction::Calibrate) {
+    if !cx.run_state.allows(RunAction::Calibrate) {
         ui.label(format!(
             "Calibrate is not possible while {}: Reset first.",
-            app.run_state.describe()
+            cx.run_state.describe()
         ));
     }
     if ui
@@ -194,14 +191,14 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
         )
         .clicked()
     {
-        start(app);
+        start(wiz, cx);
     }
     ui.separator();
-    for s in &app.calib.steps_done {
+    for s in &wiz.steps_done {
         ui.label(format!("done: {s}"));
     }
-    let mass = app.settings.calibration_mass_kg;
-    match app.calib.stage.clone() {
+    let mass = cx.settings.calibration_mass_kg;
+    match wiz.stage.clone() {
         Stage::Setup => {}
         Stage::Instruct(step) => {
             ui.label(
@@ -209,24 +206,22 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
                     .size(20.0)
                     .strong(),
             );
-            if app.simulated {
+            if cx.simulated {
                 ui.label("(demo: Done moves the simulated weight)");
             }
             ui.horizontal(|ui| {
                 if ui.button(egui::RichText::new("Done").size(16.0)).clicked() {
-                    confirm(app);
+                    confirm(wiz, cx);
                 }
-                if ui.button("Cancel").clicked()
-                    && let Some(r) = &app.rig
-                {
-                    r.cal_reply(CalReply::Cancel);
+                if ui.button("Cancel").clicked() {
+                    cx.send(Command::CalReply(CalReply::Cancel));
                 }
             });
         }
         Stage::Recording(step, t) => {
             ui.horizontal(|ui| {
                 super::busy_mark(ui);
-                let total = app.settings.calibration_record_s;
+                let total = cx.settings.calibration_record_s;
                 ui.label(format!(
                     "recording ({}): {:.1} of {:.1} s",
                     describe(step),
@@ -245,9 +240,9 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
     }
     ui.separator();
     ui.collapsing("Calibration files (reusable)", |ui| {
-        ui.label(format!("In use: {}", app.status.calibration));
+        ui.label(format!("In use: {}", cx.status.calibration));
         let mut use_file = None;
-        for f in &app.calib.files {
+        for f in &wiz.files {
             ui.horizontal(|ui| {
                 ui.label(f.display().to_string());
                 if ui.small_button("Use").clicked() {
@@ -255,11 +250,11 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
                 }
             });
         }
-        if app.calib.files.is_empty() {
+        if wiz.files.is_empty() {
             ui.label("none yet");
         }
-        if let (Some(f), Some(r)) = (use_file, &app.rig) {
-            r.send(RigCmd::UseCalibration(f));
+        if let Some(f) = use_file {
+            cx.send(Command::Rig(RigCmd::UseCalibration(f)));
         }
     });
 }

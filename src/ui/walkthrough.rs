@@ -103,7 +103,7 @@ pub fn step(app: &mut App) {
             app.tab = Tab::Calibration;
             app.settings.calibration_record_s = 1.0;
             app.calib.auto_confirm = true;
-            calibration::start(app);
+            app.start_calibration();
             next(app);
         }
         1 if matches!(app.calib.stage, calibration::Stage::Done(_)) && idle && el > 1.0 => {
