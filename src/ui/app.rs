@@ -256,6 +256,20 @@ impl App {
         }
     }
 
+    /// Queues a solve (its failure to queue goes to the status bar).
+    fn submit_solve(
+        &mut self,
+        dir: PathBuf,
+        settings: crate::model::run_solve::RunSolveSettings,
+        since: Instant,
+    ) {
+        if let Err(e) =
+            super::solver::submit(self.solver.as_ref(), &mut self.solves, dir, settings, since)
+        {
+            self.error(e);
+        }
+    }
+
     /// Starts the calibration wizard as its Start button does (the
     /// walk-through); the rig gets the request after this frame's panels.
     pub fn start_calibration(&mut self) {
@@ -383,7 +397,7 @@ impl App {
                             label: None,
                             ..self.settings.solve.clone()
                         };
-                        super::solver::submit(self, dir.clone(), s, since);
+                        self.submit_solve(dir.clone(), s, since);
                     }
                     // The solve and the feedback screen's load first (on two
                     // cores the results are on screen sooner); the operator
@@ -424,7 +438,19 @@ impl App {
             Some(Err(e)) => self.error(e),
             None => {}
         }
-        super::solver::poll_events(self);
+        let news = super::solver::poll_events(self.solver.as_ref(), &mut self.solves);
+        for (err, m) in news.messages {
+            if err { self.error(m) } else { self.info(m) }
+        }
+        self.timing.stop_to_results_s.extend(news.auto_took_s);
+        for (dir, label) in news.finished {
+            if self.feedback.run.as_ref().is_some_and(|r| r.dir == dir) {
+                self.feedback.results.reload(&dir, label.clone(), &self.ctx);
+                if let Some(r) = self.feedback.run.as_mut() {
+                    r.results = super::rundata::read_results(&dir);
+                }
+            }
+        }
         if let Some(d) = self.after_stop.clone()
             && !self.solves.iter().any(|t| t.run_dir == d && t.active())
         {
@@ -499,7 +525,7 @@ impl App {
                 operator::show(ui, &mut self.operator, &mut panel_ctx!(self), feed)
             }
             Tab::Calibration => calibration::show(ui, &mut self.calib, &mut panel_ctx!(self)),
-            Tab::Feedback => feedback::show(ui, self),
+            Tab::Feedback => feedback::show(ui, &mut self.feedback, &mut panel_ctx!(self)),
             Tab::Overlay => overlay::show(
                 ui,
                 &mut self.overlay,
@@ -556,7 +582,7 @@ impl App {
                     dir,
                     settings,
                     since,
-                } => super::solver::submit(self, dir, settings, since),
+                } => self.submit_solve(dir, settings, since),
                 Command::CancelSolve(job) => {
                     if let Some(q) = &self.solver {
                         q.cancel(job);

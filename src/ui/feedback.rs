@@ -4,8 +4,8 @@
 //! scrub, speed, keys (space, ←/→ a frame, shift+←/→ a second); mean and
 //! spread; the per-kick table; the solver's results once they exist.
 
-use super::app::App;
 use super::export;
+use super::panel::{Command, PanelCtx};
 use super::rundata::{FrameCache, Job, RunData, VideoDecoder, load_run, nearest_frame, poll_job};
 use super::traces;
 use eframe::egui;
@@ -139,8 +139,7 @@ fn keys(ui: &egui::Ui, fb: &mut FeedbackState) {
     }
 }
 
-pub fn show(ui: &mut egui::Ui, app: &mut App) {
-    let fb = &mut app.feedback;
+pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
     fb.poll(ui.ctx());
     if fb.run.is_none() {
         ui.add_space(20.0);
@@ -163,7 +162,7 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
     // Playback advances the cursor in real time × speed.
     if fb.playing {
         let dt = ui.input(|i| i.stable_dt).min(0.1) as f64;
-        fb.traces.cursor_s += dt * app.settings.playback_speed;
+        fb.traces.cursor_s += dt * cx.settings.playback_speed;
         let end = fb.run.as_ref().map(|r| r.t_range().1).unwrap_or(0.0);
         if fb.traces.cursor_s >= end {
             fb.traces.cursor_s = end;
@@ -184,22 +183,20 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
             fb.results.reload(&d, None, ui.ctx());
         }
     }
-    top_bar(ui, app);
-    let fb = &mut app.feedback;
+    top_bar(ui, fb, cx);
     let Some(run) = fb.run.as_ref() else { return };
     fb.wanted_frame = nearest_frame(&run.frame_t, fb.traces.cursor_s);
     egui::Panel::bottom("feedback-bottom")
         .resizable(true)
         .default_size(230.0)
-        .show(ui, |ui| bottom(ui, app));
-    let fb = &mut app.feedback;
+        .show(ui, |ui| bottom(ui, fb, cx));
     let ctx = ui.ctx().clone();
     egui::Panel::left("feedback-video")
         .resizable(true)
         .default_size(ui.available_width() * 0.45)
         .max_size(ui.available_width() * 0.6)
         .show(ui, |ui| {
-            video(ui, &ctx, fb, &mut app.settings.playback_speed)
+            video(ui, &ctx, fb, &mut cx.settings.playback_speed)
         });
     egui::CentralPanel::default().show(ui, |ui| {
         ui.horizontal(|ui| {
@@ -223,18 +220,17 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
             fb.playing = false;
         }
     });
-    if let Some((a, b)) = app.feedback.traces.span_done.take()
-        && let Some(run) = &app.feedback.run
+    if let Some((from_s, to_s)) = fb.traces.span_done.take()
+        && let Some(run) = &fb.run
     {
         let dir = run.dir.clone();
-        app.save_mean_window(dir, a, b);
+        cx.send(Command::SaveMeanWindow { dir, from_s, to_s });
     }
     // Speed settings may have changed from the video panel.
 }
 
-fn top_bar(ui: &mut egui::Ui, app: &mut App) {
+fn top_bar(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &PanelCtx) {
     let ctx = ui.ctx().clone();
-    let fb = &mut app.feedback;
     let Some(run) = &fb.run else { return };
     ui.horizontal(|ui| {
         ui.heading(&run.meta.run_id);
@@ -247,7 +243,7 @@ fn top_bar(ui: &mut egui::Ui, app: &mut App) {
         }
         ui.separator();
         let busy = fb.export.is_some();
-        let out = app.settings.export_dir();
+        let out = cx.settings.export_dir();
         if ui
             .add_enabled(!busy, egui::Button::new("Export PNG + SVG"))
             .on_hover_text("the feedback screen as a 2400 px figure, and as SVG")
@@ -385,7 +381,10 @@ fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState, speed: 
     }
 }
 
-fn bottom(ui: &mut egui::Ui, app: &mut App) {
+fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
+    let Some(dir) = fb.run.as_ref().map(|r| r.dir.clone()) else {
+        return;
+    };
     egui::Panel::right("feedback-results")
         .resizable(true)
         .default_size(360.0)
@@ -393,9 +392,10 @@ fn bottom(ui: &mut egui::Ui, app: &mut App) {
             ui.strong("Solver results");
             egui::ScrollArea::vertical()
                 .id_salt("results")
-                .show(ui, |ui| super::solver::results_panel(ui, app));
+                .show(ui, |ui| {
+                    super::solver::results_panel(ui, &mut fb.results, &dir, cx)
+                });
         });
-    let fb = &mut app.feedback;
     let Some(run) = fb.run.as_ref() else { return };
     ui.columns(2, |cols| {
         let ui = &mut cols[0];

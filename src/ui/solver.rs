@@ -3,7 +3,7 @@
 //! a run (default and labelled) with their series for the plots, and the
 //! re-solve form that keeps earlier results beside the new ones.
 
-use super::app::App;
+use super::panel::{Command, PanelCtx};
 use super::rundata::{Job, poll_job};
 use crate::model::queue::{SolverEvent, SolverQueue};
 use crate::model::recruitment::Criterion;
@@ -212,15 +212,21 @@ pub fn new_queue(ctx: &egui::Context) -> SolverQueue {
     )
 }
 
-/// Queues a solve of `dir`; the task list shows it.
-pub fn submit(app: &mut App, dir: PathBuf, settings: RunSolveSettings, since: Instant) {
-    let Some(q) = &app.solver else {
-        app.error("the solver is not running".into());
-        return;
+/// Queues a solve of `dir`; the task list shows it. The error is the
+/// status bar's message.
+pub fn submit(
+    queue: Option<&SolverQueue>,
+    solves: &mut Vec<SolveTask>,
+    dir: PathBuf,
+    settings: RunSolveSettings,
+    since: Instant,
+) -> Result<(), String> {
+    let Some(q) = queue else {
+        return Err("the solver is not running".into());
     };
     let json = serde_json::to_value(&settings).unwrap_or(Value::Null);
     match q.submit(dir.clone(), settings.label.clone(), json) {
-        Ok(job) => app.solves.push(SolveTask {
+        Ok(job) => solves.push(SolveTask {
             job,
             run_dir: dir,
             settings,
@@ -228,23 +234,35 @@ pub fn submit(app: &mut App, dir: PathBuf, settings: RunSolveSettings, since: In
             since,
             took_s: None,
         }),
-        Err(e) => app.error(format!("solver: {e}")),
+        Err(e) => return Err(format!("solver: {e}")),
     }
-    while app.solves.len() > 50 {
-        if let Some(i) = app.solves.iter().position(|t| !t.active()) {
-            app.solves.remove(i);
+    while solves.len() > 50 {
+        if let Some(i) = solves.iter().position(|t| !t.active()) {
+            solves.remove(i);
         } else {
             break;
         }
     }
+    Ok(())
 }
 
-/// Routes the queue's events (called once a frame).
-pub fn poll_events(app: &mut App) {
+/// What the queue's events of one frame mean for the rest of the app.
+#[derive(Debug, Default)]
+pub struct SolverNews {
+    /// Status-bar messages (true: an error).
+    pub messages: Vec<(bool, String)>,
+    /// Stop-to-results times of the auto solves that finished, s.
+    pub auto_took_s: Vec<f64>,
+    /// The runs solved, with the label of their results.
+    pub finished: Vec<(PathBuf, Option<String>)>,
+}
+
+/// Routes the queue's events into the task list (called once a frame).
+pub fn poll_events(queue: Option<&SolverQueue>, solves: &mut [SolveTask]) -> SolverNews {
     let mut finished: Vec<(PathBuf, Option<String>)> = Vec::new();
     let mut messages: Vec<(bool, String)> = Vec::new();
     let mut auto_took: Vec<f64> = Vec::new();
-    if let Some(q) = &app.solver {
+    if let Some(q) = queue {
         for _ in 0..64 {
             let Ok(ev) = q.events().try_recv() else { break };
             let job = match &ev {
@@ -254,7 +272,7 @@ pub fn poll_events(app: &mut App) {
                 | SolverEvent::Failed { job, .. }
                 | SolverEvent::Cancelled { job } => *job,
             };
-            let Some(task) = app.solves.iter_mut().find(|t| t.job == job) else {
+            let Some(task) = solves.iter_mut().find(|t| t.job == job) else {
                 continue;
             };
             let name = task
@@ -302,18 +320,10 @@ pub fn poll_events(app: &mut App) {
             }
         }
     }
-    for (err, m) in messages {
-        if err { app.error(m) } else { app.info(m) }
-    }
-    let ctx = app.ctx().clone();
-    app.timing.stop_to_results_s.extend(auto_took);
-    for (dir, label) in finished {
-        if app.feedback.run.as_ref().is_some_and(|r| r.dir == dir) {
-            app.feedback.results.reload(&dir, label.clone(), &ctx);
-            if let Some(r) = app.feedback.run.as_mut() {
-                r.results = super::rundata::read_results(&dir);
-            }
-        }
+    SolverNews {
+        messages,
+        auto_took_s: auto_took,
+        finished,
     }
 }
 
@@ -329,13 +339,10 @@ pub fn headline_rows(r: &Results) -> Vec<(&'static str, String)> {
 /// The feedback screen's results column: progress while a solve of this
 /// run runs, the results with a picker between labelled solves, and the
 /// re-solve form.
-pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
+pub fn results_panel(ui: &mut egui::Ui, res: &mut RunResults, dir: &Path, cx: &mut PanelCtx) {
     let ctx = ui.ctx().clone();
-    let Some(dir) = app.feedback.run.as_ref().map(|r| r.dir.clone()) else {
-        return;
-    };
     let mut cancel = None;
-    for t in app.solves.iter().filter(|t| t.run_dir == dir && t.active()) {
+    for t in cx.solves.iter().filter(|t| t.run_dir == dir && t.active()) {
         ui.horizontal(|ui| {
             let (frac, stage) = match &t.state {
                 TaskState::Running { fraction, stage } => (*fraction as f32, stage.clone()),
@@ -351,10 +358,10 @@ pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
             }
         });
     }
-    if let (Some(j), Some(q)) = (cancel, &app.solver) {
-        q.cancel(j);
+    if let Some(j) = cancel {
+        cx.send(Command::CancelSolve(j));
     }
-    for t in app.solves.iter().filter(|t| t.run_dir == dir) {
+    for t in cx.solves.iter().filter(|t| t.run_dir == dir) {
         if let TaskState::Failed(m) = &t.state {
             ui.colored_label(
                 egui::Color32::RED,
@@ -362,7 +369,6 @@ pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
             );
         }
     }
-    let res = &mut app.feedback.results;
     res.poll();
     if res.stored.is_empty() {
         ui.label("no solver results yet");
@@ -419,7 +425,6 @@ pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
         }
     }
     ui.collapsing("Re-solve with other parameters", |ui| {
-        let res = &mut app.feedback.results;
         egui::Grid::new("resolve").num_columns(2).show(ui, |ui| {
             ui.label("label");
             ui.text_edit_singleline(&mut res.form_label);
@@ -470,7 +475,7 @@ pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
             .body_returned
             .flatten();
         let label = res.form_label.trim().to_string();
-        let label_ok = run_solve::results_dir(&dir, Some(&label));
+        let label_ok = run_solve::results_dir(dir, Some(&label));
         if let Err(e) = &label_ok
             && !label.is_empty()
         {
@@ -484,10 +489,14 @@ pub fn results_panel(ui: &mut egui::Ui, app: &mut App) {
             .on_hover_text("writes results/<label>/ in the run folder; other results stay")
             .clicked()
         {
-            let mut s = app.feedback.results.form.clone();
-            s.label = Some(label);
-            s.body = app.feedback.results.body_form.body().ok().flatten();
-            submit(app, dir.clone(), s, Instant::now());
+            let mut settings = res.form.clone();
+            settings.label = Some(label);
+            settings.body = res.body_form.body().ok().flatten();
+            cx.send(Command::Solve {
+                dir: dir.to_path_buf(),
+                settings,
+                since: Instant::now(),
+            });
         }
     });
 }
