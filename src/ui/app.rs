@@ -532,7 +532,12 @@ impl App {
                 &mut panel_ctx!(self),
                 &self.browser.entries,
             ),
-            Tab::Digitise => super::digitiser::show(ui, self),
+            Tab::Digitise => super::digitiser::show(
+                ui,
+                &mut self.digitiser,
+                self.feedback.run.as_ref(),
+                self.feedback.frames.as_mut(),
+            ),
             Tab::Browser => browser::show(ui, &mut self.browser, &mut panel_ctx!(self)),
         });
         athlete::show_viewport(&ctx, self);

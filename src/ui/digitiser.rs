@@ -5,7 +5,7 @@
 //! `model::digitise`; this draws and clicks. Saved as `digitised.csv` in the
 //! run folder (the kinematics CSV of `docs/kinematics.md`, pixels).
 
-use super::app::App;
+use super::rundata::{FrameCache, RunData};
 use crate::model::digitise::Digitisation;
 use crate::sim::swimmer::Landmark;
 use eframe::egui;
@@ -123,14 +123,20 @@ fn keys(ui: &egui::Ui, st: &mut DigitiserState) {
     });
 }
 
-pub fn show(ui: &mut egui::Ui, app: &mut App) {
+/// `run` is the run open on the feedback screen and `frames` its video
+/// decoder (the app hands them over; the digitiser keeps only its points).
+pub fn show(
+    ui: &mut egui::Ui,
+    st: &mut DigitiserState,
+    run: Option<&RunData>,
+    frames: Option<&mut FrameCache>,
+) {
     let ctx = ui.ctx().clone();
-    let Some(run) = app.feedback.run.as_ref() else {
+    let Some(run) = run else {
         ui.label("Open a run (Runs tab, or record one) to digitise its video.");
         return;
     };
     let (dir, frame_t) = (run.dir.clone(), run.frame_t.clone());
-    let st = &mut app.digitiser;
     if st.zoom <= 0.0 {
         st.zoom = 1.0;
     }
@@ -203,7 +209,7 @@ pub fn show(ui: &mut egui::Ui, app: &mut App) {
     if let Some(m) = &st.message {
         ui.small(m);
     }
-    let Some(cache) = app.feedback.frames.as_mut() else {
+    let Some(cache) = frames else {
         ui.label("no video decoder");
         return;
     };
