@@ -540,7 +540,10 @@ impl App {
             ),
             Tab::Browser => browser::show(ui, &mut self.browser, &mut panel_ctx!(self)),
         });
-        athlete::show_viewport(&ctx, self);
+        if self.athlete.open {
+            let (st, feed) = self.athlete_feed(&ctx);
+            athlete::show_viewport(&ctx, st, feed);
+        }
         let commands = std::mem::take(&mut self.commands);
         self.apply(commands);
         let solving = self.solves.iter().any(|t| t.active());
@@ -555,6 +558,49 @@ impl App {
         }
         let rec = self.recording();
         self.timing.add_ui(started.elapsed().as_secs_f64(), rec);
+    }
+
+    /// The athlete screen's view: live while a run is armed or recording
+    /// (or no run is open), else the feedback screen's run at its cursor;
+    /// beside the athlete screen's own state.
+    fn athlete_feed(
+        &mut self,
+        ctx: &egui::Context,
+    ) -> (&mut AthleteState, athlete::AthleteFeed<'_>) {
+        let live = matches!(
+            self.run_state,
+            RunState::Armed | RunState::Countdown | RunState::Recording
+        ) || self.feedback.run.is_none();
+        let fb = &mut self.feedback;
+        let texture = if live {
+            self.operator.preview.texture.clone()
+        } else {
+            match (&mut fb.frames, fb.wanted_frame) {
+                (Some(c), Some(w)) => c.get(ctx, w, 0).map(|x| x.1),
+                _ => None,
+            }
+        };
+        let review = match &fb.run {
+            Some(run) if !live => Some(athlete::Review {
+                run,
+                cursor_s: fb.traces.cursor_s,
+                results: fb.results.current().map(|s| &s.results),
+                series: fb.results.series.as_ref(),
+                solving: self
+                    .solves
+                    .iter()
+                    .any(|t| t.active() && t.run_dir == run.dir),
+            }),
+            _ => None,
+        };
+        let feed = athlete::AthleteFeed {
+            athlete_id: &self.settings.athlete_id,
+            live_trace: &self.operator.live,
+            last_run: self.last_run_data.as_ref(),
+            review,
+            texture,
+        };
+        (&mut self.athlete, feed)
     }
 
     /// Does what the panels asked for, in their order.

@@ -3,10 +3,11 @@
 //! headline numbers. While a run records it shows the live camera and
 //! velocity; otherwise the run on the feedback screen at its cursor.
 
-use super::app::App;
+use super::operator::LiveTrace;
+use super::rundata::RunData;
+use super::solver::ResultSeries;
 use super::traces::{THRUST_COLOR, VELOCITY_COLOR};
-use crate::model::results::{Figure, Verdict};
-use crate::run::state::RunState;
+use crate::model::results::{Figure, Results, Verdict};
 use eframe::egui;
 use egui_plot::{Line, Plot, PlotPoints, VLine};
 
@@ -22,8 +23,34 @@ pub fn viewport_id() -> egui::ViewportId {
     egui::ViewportId::from_hash_of(VIEWPORT)
 }
 
-pub fn show_viewport(ctx: &egui::Context, app: &mut App) {
-    if !app.athlete.open {
+/// What the athlete screen shows, handed over by the app: live while a run
+/// is armed or recording (or nothing is open), else the run on the
+/// feedback screen at its cursor.
+pub struct AthleteFeed<'a> {
+    pub athlete_id: &'a str,
+    /// The operator screen's live trace (velocity now, last 10 s).
+    pub live_trace: &'a LiveTrace,
+    /// The last stopped run (its mean beside the live velocity).
+    pub last_run: Option<&'a RunData>,
+    /// `None`: the live view.
+    pub review: Option<Review<'a>>,
+    /// The live camera frame, or the reviewed run's frame at its cursor.
+    pub texture: Option<egui::TextureHandle>,
+}
+
+/// The run on the feedback screen, as the athlete screen shows it.
+pub struct Review<'a> {
+    pub run: &'a RunData,
+    pub cursor_s: f64,
+    /// The result picked on the feedback screen.
+    pub results: Option<&'a Results>,
+    pub series: Option<&'a ResultSeries>,
+    /// A solve of this run is queued or running.
+    pub solving: bool,
+}
+
+pub fn show_viewport(ctx: &egui::Context, st: &mut AthleteState, feed: AthleteFeed) {
+    if !st.open {
         return;
     }
     let builder = egui::ViewportBuilder::default()
@@ -31,9 +58,9 @@ pub fn show_viewport(ctx: &egui::Context, app: &mut App) {
         .with_inner_size([1000.0, 680.0]);
     ctx.show_viewport_immediate(viewport_id(), builder, |ui, _class| {
         if ui.input(|i| i.viewport().close_requested()) {
-            app.athlete.open = false;
+            st.open = false;
         }
-        egui::CentralPanel::default().show(ui, |ui| content(ui, app));
+        egui::CentralPanel::default().show(ui, |ui| content(ui, st, &feed));
     });
 }
 
@@ -44,14 +71,11 @@ fn big(ui: &mut egui::Ui, label: &str, value: String) {
     });
 }
 
-fn content(ui: &mut egui::Ui, app: &mut App) {
-    let live = matches!(
-        app.run_state,
-        RunState::Armed | RunState::Countdown | RunState::Recording
-    ) || app.feedback.run.is_none();
+fn content(ui: &mut egui::Ui, st: &mut AthleteState, feed: &AthleteFeed) {
+    let live = feed.review.is_none();
     ui.horizontal(|ui| {
-        ui.heading(format!("Athlete {}", app.settings.athlete_id));
-        let fs = app.athlete.fullscreen;
+        ui.heading(format!("Athlete {}", feed.athlete_id));
+        let fs = st.fullscreen;
         if ui
             .button(if fs {
                 "Leave full screen (F11)"
@@ -61,9 +85,9 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
             .clicked()
             || ui.input(|i| i.key_pressed(egui::Key::F11))
         {
-            app.athlete.fullscreen = !fs;
+            st.fullscreen = !fs;
             ui.ctx()
-                .send_viewport_cmd(egui::ViewportCommand::Fullscreen(app.athlete.fullscreen));
+                .send_viewport_cmd(egui::ViewportCommand::Fullscreen(st.fullscreen));
         }
     });
     let f = |v: Option<f64>, d: usize| v.map(|x| format!("{x:.d$}")).unwrap_or_else(|| "–".into());
@@ -72,23 +96,22 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
             big(
                 ui,
                 "velocity now (m/s)",
-                f(app.operator.live.last_velocity(), 2),
+                f(feed.live_trace.last_velocity(), 2),
             );
-            if let Some(r) = &app.last_run_data {
+            if let Some(r) = feed.last_run {
                 big(
                     ui,
                     "last run mean (m/s)",
                     f(r.meta.summary.mean_velocity_m_s, 2),
                 );
             }
-        } else if let Some(r) = &app.feedback.run {
-            let c = app.feedback.traces.cursor_s;
+        } else if let Some(rv) = &feed.review {
+            let (r, c) = (rv.run, rv.cursor_s);
             big(ui, "velocity (m/s)", f(r.velocity_at(c), 2));
             big(ui, "mean (m/s)", f(r.meta.summary.mean_velocity_m_s, 2));
             big(ui, "max (m/s)", f(r.meta.summary.max_velocity_m_s, 2));
             big(ui, "distance (m)", f(r.distance_at(c), 1));
-            let res = app.feedback.results.current().map(|s| &s.results);
-            if let Some(res) = res {
+            if let Some(res) = rv.results {
                 // The athlete never sees an invalid figure: only the word.
                 for (label, fig) in [
                     ("mean thrust (N)", Figure::MeanThrust),
@@ -120,7 +143,7 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
                         );
                     });
                 }
-            } else if app.solves.iter().any(|t| t.active() && t.run_dir == r.dir) {
+            } else if rv.solving {
                 ui.vertical(|ui| {
                     ui.label(egui::RichText::new("thrust and efficiency").size(18.0));
                     ui.horizontal(|ui| {
@@ -133,30 +156,17 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
     });
     let avail = ui.available_size();
     let video_h = avail.y * 0.62;
-    let ctx = ui.ctx().clone();
-    let tex = if live {
-        app.operator.preview.texture.clone()
-    } else {
-        match (&mut app.feedback.frames, app.feedback.wanted_frame) {
-            (Some(c), Some(w)) => c.get(&ctx, w, 0).map(|x| x.1),
-            _ => None,
-        }
-    };
-    if let Some(tex) = tex {
+    if let Some(tex) = &feed.texture {
         let s = tex.size_vec2();
         let w = avail.x.min(video_h * s.x / s.y);
         ui.vertical_centered(|ui| {
-            ui.add(egui::Image::new(&tex).fit_to_exact_size(egui::vec2(w, w * s.y / s.x)));
+            ui.add(egui::Image::new(tex).fit_to_exact_size(egui::vec2(w, w * s.y / s.x)));
         });
     } else {
         ui.allocate_space(egui::vec2(avail.x, video_h));
     }
     // Borrowed, not cloned: this runs every frame.
-    let series = if live {
-        None
-    } else {
-        app.feedback.results.series.as_ref()
-    };
+    let series = feed.review.as_ref().and_then(|r| r.series);
     let plot_h = if series.is_some() {
         ui.available_height() / 2.0 - 4.0
     } else {
@@ -170,7 +180,7 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
         .allow_zoom(false)
         .allow_scroll(false);
     if live {
-        let pts = app.operator.live.velocity(10.0);
+        let pts = feed.live_trace.velocity(10.0);
         plot.show(ui, |p| {
             p.line(
                 Line::new("velocity", PlotPoints::from(pts))
@@ -178,10 +188,10 @@ fn content(ui: &mut egui::Ui, app: &mut App) {
                     .width(3.0),
             );
         });
-    } else if let Some(r) = &app.feedback.run {
+    } else if let Some(rv) = &feed.review {
+        let (r, c) = (rv.run, rv.cursor_s);
         let (a, b) = r.t_range();
         let pts = super::rundata::decimate(&r.sig.t_s, &r.sig.velocity_m_s, a, b, 1000);
-        let c = app.feedback.traces.cursor_s;
         plot.show(ui, |p| {
             p.line(
                 Line::new("velocity", PlotPoints::from(pts))
