@@ -633,7 +633,7 @@ impl App {
                     dir,
                     settings,
                     since,
-                } => self.submit_solve(dir, settings, since),
+                } => self.submit_solve(dir, *settings, since),
                 Command::CancelSolve(job) => {
                     if let Some(q) = &self.solver {
                         q.cancel(job);

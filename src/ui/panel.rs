@@ -71,7 +71,8 @@ pub enum Command {
     /// Queue a solve; `since` is when its clock starts.
     Solve {
         dir: PathBuf,
-        settings: RunSolveSettings,
+        /// Boxed: the settings are far larger than any other command.
+        settings: Box<RunSolveSettings>,
         since: Instant,
     },
     CancelSolve(u64),

@@ -494,7 +494,7 @@ pub fn results_panel(ui: &mut egui::Ui, res: &mut RunResults, dir: &Path, cx: &m
             settings.body = res.body_form.body().ok().flatten();
             cx.send(Command::Solve {
                 dir: dir.to_path_buf(),
-                settings,
+                settings: Box::new(settings),
                 since: Instant::now(),
             });
         }
