@@ -56,17 +56,46 @@ impl Tab {
     }
 }
 
+/// The app: the saved settings apart from the live resources, the
+/// session as the rig reports it, and each panel's own state. The fields
+/// the UI tests read are public; the rest are the `ui` module's.
 pub struct App {
-    pub settings: Settings,
-    pub rig: Option<Rig>,
-    pub live: Option<Arc<Mutex<LiveBuffer>>>,
-    pub simulated: bool,
+    /// Saved between launches (eframe storage, `serde(default)`).
+    pub(super) settings: Settings,
+    /// Threads, channels and background jobs: never saved.
+    res: Resources,
+    /// The script that drives the app for screenshots, if asked for.
+    pub(super) walkthrough: Option<Walkthrough>,
+    // The session as the rig reports it.
+    simulated: bool,
     pub run_state: RunState,
     pub busy: Option<String>,
-    pub countdown_until: Option<Instant>,
-    pub recording_since: Option<Instant>,
+    countdown_until: Option<Instant>,
+    recording_since: Option<Instant>,
     pub status: DeviceStatus,
+    /// The status bar's messages (true: an error), newest last.
     pub messages: VecDeque<(bool, String)>,
+    /// The recording IMUs' live traces.
+    pub imu_live: Option<crate::run::imu::SharedImuLive>,
+    /// A write failed in the last run (the banner on the operator screen,
+    /// until the next run starts).
+    pub write_failure: Option<crate::run::disk::WriteFailure>,
+    /// The last stopped run's folder, and its data once loaded.
+    pub last_run: Option<PathBuf>,
+    pub last_run_data: Option<RunData>,
+    pub solves: Vec<super::solver::SolveTask>,
+    /// When the last Stop was pressed (the auto solve counts from it).
+    stop_pressed: Option<Instant>,
+    /// A run just stopped whose operator-screen load and runs-list rescan
+    /// wait for its auto-solve.
+    after_stop: Option<PathBuf>,
+    /// A stop signal (SIGINT/SIGTERM) and whether a run was recording then:
+    /// the run is stopped as by Stop, marked cut, and the window closes.
+    signal_stop: Option<(i32, bool)>,
+    /// The run a stop signal ended is saved and marked.
+    pub signal_run_saved: bool,
+    timing: FrameTimes,
+    // Each panel's own state.
     pub tab: Tab,
     pub operator: OperatorState,
     pub calib: CalibrationWizard,
@@ -74,34 +103,22 @@ pub struct App {
     pub overlay: OverlayState,
     pub browser: BrowserState,
     pub athlete: AthleteState,
-    pub last_run: Option<PathBuf>,
-    pub last_run_data: Option<RunData>,
-    last_run_job: Option<Job<Result<RunData, String>>>,
-    mean_job: Option<Job<Result<MeanWindow, String>>>,
-    pub timing: FrameTimes,
-    pub walkthrough: Option<Walkthrough>,
-    /// The background solver (live resource, not saved).
-    pub solver: Option<crate::model::queue::SolverQueue>,
-    pub solves: Vec<super::solver::SolveTask>,
-    /// When the last Stop was pressed (the auto solve counts from it).
-    pub stop_pressed: Option<Instant>,
-    /// A run just stopped whose operator-screen load and runs-list rescan
-    /// wait for its auto-solve.
-    pub after_stop: Option<PathBuf>,
-    /// A stop signal (SIGINT/SIGTERM) and whether a run was recording then:
-    /// the run is stopped as by Stop, marked cut, and the window closes.
-    pub signal_stop: Option<(i32, bool)>,
-    /// The run a stop signal ended is saved and marked.
-    pub signal_run_saved: bool,
-    /// The recording IMUs' live traces.
-    pub imu_live: Option<crate::run::imu::SharedImuLive>,
     pub digitiser: super::digitiser::DigitiserState,
-    /// A write failed in the last run (the banner on the operator screen,
-    /// until the next run starts).
-    pub write_failure: Option<crate::run::disk::WriteFailure>,
-    ctx: egui::Context,
     /// What the panels asked for this frame (applied after they ran).
     commands: Vec<Command>,
+}
+
+/// The live resources: threads, channels and jobs (nothing here is saved).
+struct Resources {
+    /// The rig thread: devices, recorder and run controller.
+    rig: Option<Rig>,
+    /// The recorder's live buffer, once the devices are up.
+    live: Option<Arc<Mutex<LiveBuffer>>>,
+    /// The background solver.
+    solver: Option<crate::model::queue::SolverQueue>,
+    last_run_job: Option<Job<Result<RunData, String>>>,
+    mean_job: Option<Job<Result<MeanWindow, String>>>,
+    ctx: egui::Context,
 }
 
 /// The panels' view of the session, borrowed field by field from the app
@@ -112,8 +129,8 @@ macro_rules! panel_ctx {
             settings: &mut $app.settings,
             run_state: $app.run_state,
             busy: $app.busy.as_deref(),
-            has_rig: $app.rig.is_some(),
-            rig_ready: $app.rig.is_some() && $app.live.is_some(),
+            has_rig: $app.res.rig.is_some(),
+            rig_ready: $app.res.rig.is_some() && $app.res.live.is_some(),
             simulated: $app.simulated,
             status: &$app.status,
             solves: &$app.solves,
@@ -128,8 +145,15 @@ impl App {
     pub fn new(ctx: &egui::Context, settings: Settings, start_rig: bool) -> Self {
         let mut app = Self {
             settings,
-            rig: None,
-            live: None,
+            res: Resources {
+                rig: None,
+                live: None,
+                solver: Some(super::solver::new_queue(ctx)),
+                last_run_job: None,
+                mean_job: None,
+                ctx: ctx.clone(),
+            },
+            walkthrough: None,
             simulated: false,
             run_state: RunState::Idle,
             busy: None,
@@ -137,6 +161,16 @@ impl App {
             recording_since: None,
             status: DeviceStatus::default(),
             messages: VecDeque::new(),
+            imu_live: None,
+            write_failure: None,
+            last_run: None,
+            last_run_data: None,
+            solves: Vec::new(),
+            stop_pressed: None,
+            after_stop: None,
+            signal_stop: None,
+            signal_run_saved: false,
+            timing: FrameTimes::default(),
             tab: Tab::Operator,
             operator: OperatorState::new(ctx),
             calib: CalibrationWizard::default(),
@@ -144,22 +178,7 @@ impl App {
             overlay: OverlayState::default(),
             browser: BrowserState::default(),
             athlete: AthleteState::default(),
-            last_run: None,
-            last_run_data: None,
-            last_run_job: None,
-            mean_job: None,
-            timing: FrameTimes::default(),
-            walkthrough: None,
-            solver: Some(super::solver::new_queue(ctx)),
-            solves: Vec::new(),
-            stop_pressed: None,
-            after_stop: None,
-            signal_stop: None,
-            signal_run_saved: false,
-            imu_live: None,
             digitiser: Default::default(),
-            write_failure: None,
-            ctx: ctx.clone(),
             commands: Vec::new(),
         };
         if start_rig {
@@ -193,8 +212,8 @@ impl App {
     }
 
     pub fn start_rig(&mut self) {
-        self.rig = None;
-        self.live = None;
+        self.res.rig = None;
+        self.res.live = None;
         let name = self.settings.session_name.trim();
         if !name.is_empty()
             && let Err(e) = crate::run::store::validate_session_name(name)
@@ -202,7 +221,7 @@ impl App {
             self.error(e.to_string());
             return;
         }
-        let ctx = self.ctx.clone();
+        let ctx = self.res.ctx.clone();
         let cfg = RigConfig {
             simulate: self.settings.simulate,
             daq_port: self.settings.daq_port.clone(),
@@ -211,15 +230,15 @@ impl App {
             seed: self.settings.demo_seed,
             session: self.settings.session_dir(),
         };
-        self.rig = Some(Rig::spawn(cfg, Arc::new(move || ctx.request_repaint())));
+        self.res.rig = Some(Rig::spawn(cfg, Arc::new(move || ctx.request_repaint())));
     }
 
     pub fn ctx(&self) -> &egui::Context {
-        &self.ctx
+        &self.res.ctx
     }
 
     pub fn rig_ready(&self) -> bool {
-        self.rig.is_some() && self.live.is_some()
+        self.res.rig.is_some() && self.res.live.is_some()
     }
 
     pub fn recording(&self) -> bool {
@@ -263,9 +282,13 @@ impl App {
         settings: crate::model::run_solve::RunSolveSettings,
         since: Instant,
     ) {
-        if let Err(e) =
-            super::solver::submit(self.solver.as_ref(), &mut self.solves, dir, settings, since)
-        {
+        if let Err(e) = super::solver::submit(
+            self.res.solver.as_ref(),
+            &mut self.solves,
+            dir,
+            settings,
+            since,
+        ) {
             self.error(e);
         }
     }
@@ -278,7 +301,7 @@ impl App {
 
     /// A run button (or the script, or a stop signal) asks for `a`.
     pub fn press(&mut self, a: RunAction) {
-        let Some(rig) = &self.rig else { return };
+        let Some(rig) = &self.res.rig else { return };
         match a {
             RunAction::Calibrate => self.tab = Tab::Calibration,
             RunAction::AcquireZero => rig.send(RigCmd::AcquireZero(self.settings.zero_s)),
@@ -322,14 +345,14 @@ impl App {
     pub fn open_in_feedback(&mut self, dir: PathBuf) {
         let loaded = self.feedback.run.as_ref().is_some_and(|r| r.dir == dir);
         if !loaded {
-            self.feedback.open(dir, &self.ctx);
+            self.feedback.open(dir, &self.res.ctx);
         }
         self.tab = Tab::Feedback;
     }
 
     /// Stores a mean window in the run's run.json (job thread).
     pub fn save_mean_window(&mut self, dir: PathBuf, a: f64, b: f64) {
-        self.mean_job = Some(Job::spawn("mean window", &self.ctx, move || {
+        self.res.mean_job = Some(Job::spawn("mean window", &self.res.ctx, move || {
             crate::run::controller::set_mean_window(&dir, a, b).map_err(|e| e.to_string())
         }));
     }
@@ -337,10 +360,10 @@ impl App {
     /// Routes the rig's events, within a small time budget per frame.
     fn rig_events(&mut self) {
         let budget = Instant::now() + Duration::from_millis(3);
-        while let Some(ev) = self.rig.as_ref().and_then(|r| r.events.try_recv().ok()) {
+        while let Some(ev) = self.res.rig.as_ref().and_then(|r| r.events.try_recv().ok()) {
             match ev {
                 RigEvent::Started { live, simulated } => {
-                    self.live = Some(live);
+                    self.res.live = Some(live);
                     self.simulated = simulated;
                     self.info(if simulated {
                         "demo mode: simulated DAQ box and camera".into()
@@ -403,7 +426,7 @@ impl App {
                     // cores the results are on screen sooner); the operator
                     // screen's copy of the run and the runs list after the
                     // solve (see `after_stop`).
-                    self.feedback.open(dir.clone(), &self.ctx);
+                    self.feedback.open(dir.clone(), &self.res.ctx);
                     self.after_stop = Some(dir);
                 }
                 RigEvent::Status(s) => self.status = *s,
@@ -426,11 +449,11 @@ impl App {
                 }
             }
             if Instant::now() > budget {
-                self.ctx.request_repaint();
+                self.res.ctx.request_repaint();
                 break;
             }
         }
-        match poll_job(&mut self.last_run_job) {
+        match poll_job(&mut self.res.last_run_job) {
             Some(Ok(r)) => {
                 self.operator.traces.cursor_s = r.t_range().0;
                 self.last_run_data = Some(r);
@@ -438,14 +461,16 @@ impl App {
             Some(Err(e)) => self.error(e),
             None => {}
         }
-        let news = super::solver::poll_events(self.solver.as_ref(), &mut self.solves);
+        let news = super::solver::poll_events(self.res.solver.as_ref(), &mut self.solves);
         for (err, m) in news.messages {
             if err { self.error(m) } else { self.info(m) }
         }
         self.timing.stop_to_results_s.extend(news.auto_took_s);
         for (dir, label) in news.finished {
             if self.feedback.run.as_ref().is_some_and(|r| r.dir == dir) {
-                self.feedback.results.reload(&dir, label.clone(), &self.ctx);
+                self.feedback
+                    .results
+                    .reload(&dir, label.clone(), &self.res.ctx);
                 if let Some(r) = self.feedback.run.as_mut() {
                     r.results = super::rundata::read_results(&dir);
                 }
@@ -455,11 +480,13 @@ impl App {
             && !self.solves.iter().any(|t| t.run_dir == d && t.active())
         {
             self.after_stop = None;
-            self.last_run_job = Some(Job::spawn("open last run", &self.ctx, move || load_run(&d)));
+            self.res.last_run_job = Some(Job::spawn("open last run", &self.res.ctx, move || {
+                load_run(&d)
+            }));
             let root = self.settings.data_root.clone();
-            self.browser.rescan(&root, &self.ctx);
+            self.browser.rescan(&root, &self.res.ctx);
         }
-        match poll_job(&mut self.mean_job) {
+        match poll_job(&mut self.res.mean_job) {
             Some(Ok(w)) => self.info(format!(
                 "mean window {:.2}–{:.2} s saved: {:.3} ± {:.3} m/s, {} peaks, {} troughs",
                 w.from_s,
@@ -514,7 +541,7 @@ impl App {
         egui::CentralPanel::default().show(ui, |ui| match self.tab {
             Tab::Operator => {
                 let feed = OperatorFeed {
-                    live: self.live.as_deref(),
+                    live: self.res.live.as_deref(),
                     imu_live: self.imu_live.as_ref(),
                     has_last_run: self.last_run.is_some(),
                     last_run: self.last_run_data.as_ref(),
@@ -609,17 +636,17 @@ impl App {
             match c {
                 Command::Press(a) => self.press(a),
                 Command::Rig(c) => {
-                    if let Some(r) = &self.rig {
+                    if let Some(r) = &self.res.rig {
                         r.send(c);
                     }
                 }
                 Command::CalReply(c) => {
-                    if let Some(r) = &self.rig {
+                    if let Some(r) = &self.res.rig {
                         r.cal_reply(c);
                     }
                 }
                 Command::Led(on) => {
-                    if let Some(r) = &self.rig {
+                    if let Some(r) = &self.res.rig {
                         r.send(RigCmd::Led(on));
                         self.status.led = on;
                     }
@@ -635,7 +662,7 @@ impl App {
                     since,
                 } => self.submit_solve(dir, *settings, since),
                 Command::CancelSolve(job) => {
-                    if let Some(q) = &self.solver {
+                    if let Some(q) = &self.res.solver {
                         q.cancel(job);
                     }
                 }
@@ -700,9 +727,9 @@ impl eframe::App for App {
     fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
         eprintln!("{}", self.report_timing());
         // Stops a recording cleanly and the devices.
-        self.rig = None;
+        self.res.rig = None;
         // Queued solves are dropped; a running one finishes its run.
-        if let Some(q) = self.solver.take() {
+        if let Some(q) = self.res.solver.take() {
             for t in self.solves.iter().filter(|t| t.active()) {
                 q.cancel(t.job);
             }
