@@ -667,10 +667,6 @@ impl App {
                     }
                 }
                 Command::DismissWriteFailure => self.write_failure = None,
-                Command::RestartDevices => self.start_rig(),
-                Command::SwitchTab(t) => self.tab = t,
-                Command::Info(m) => self.info(m),
-                Command::Error(m) => self.error(m),
             }
         }
     }

@@ -1,7 +1,10 @@
 //! The desktop app (eframe/egui, glow renderer): operator screen,
 //! calibration wizard, feedback screen, overlay, athlete screen, run
-//! browser and exports. One file per panel; the library below does the
-//! work (the rig thread drives `RunController`).
+//! browser and exports. One file per panel: each panel owns its state,
+//! reads the session through `panel::PanelCtx` and returns
+//! `panel::Command`s that `app::App` applies (no panel takes the app or
+//! another panel's state); the screenshot script is `walkthrough.rs`. The
+//! library below does the work (the rig thread drives `RunController`).
 
 pub mod app;
 pub mod athlete;

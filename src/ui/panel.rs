@@ -6,7 +6,6 @@
 //! panels ran, so no panel reaches into another's state (as rerun's panels
 //! send `SystemCommand`s).
 
-use super::app::Tab;
 use super::rig::{CalReply, DeviceStatus, RigCmd};
 use super::settings::Settings;
 use super::solver::SolveTask;
@@ -77,8 +76,4 @@ pub enum Command {
     },
     CancelSolve(u64),
     DismissWriteFailure,
-    RestartDevices,
-    SwitchTab(Tab),
-    Info(String),
-    Error(String),
 }
