@@ -1,18 +1,21 @@
 //! The application: owns the settings (persisted) apart from the live
 //! resources (the rig worker, loaded runs, textures), routes the rig's
 //! events, draws the tabs and the athlete window, keeps the frame-time
-//! histogram, and runs the scripted walk-through used for screenshots.
+//! histogram; the scripted walk-through for screenshots is in
+//! `walkthrough.rs`.
 
 use super::athlete::{self, AthleteState};
 use super::browser::{self, BrowserState};
 use super::calibration::{self, CalibrationWizard};
 use super::feedback::{self, FeedbackState};
-use super::operator::{self, OperatorState};
+use super::operator::{self, OperatorFeed, OperatorState};
 use super::overlay::{self, OverlayState};
-use super::rig::{DeviceStatus, Rig, RigConfig, RigEvent};
-use super::rundata::{Job, LivePreview, RunData, load_run, poll_job};
+use super::panel::{Command, PanelCtx};
+use super::rig::{DeviceStatus, Rig, RigCmd, RigConfig, RigEvent};
+use super::rundata::{Job, RunData, load_run, poll_job};
 use super::settings::{STORAGE_KEY, Settings};
 use super::timing::FrameTimes;
+use super::walkthrough::Walkthrough;
 use crate::recorder::LiveBuffer;
 use crate::run::state::{RunAction, RunState};
 use crate::run::store::MeanWindow;
@@ -53,17 +56,46 @@ impl Tab {
     }
 }
 
+/// The app: the saved settings apart from the live resources, the
+/// session as the rig reports it, and each panel's own state. The fields
+/// the UI tests read are public; the rest are the `ui` module's.
 pub struct App {
-    pub settings: Settings,
-    pub rig: Option<Rig>,
-    pub live: Option<Arc<Mutex<LiveBuffer>>>,
-    pub simulated: bool,
+    /// Saved between launches (eframe storage, `serde(default)`).
+    pub(super) settings: Settings,
+    /// Threads, channels and background jobs: never saved.
+    res: Resources,
+    /// The script that drives the app for screenshots, if asked for.
+    pub(super) walkthrough: Option<Walkthrough>,
+    // The session as the rig reports it.
+    simulated: bool,
     pub run_state: RunState,
     pub busy: Option<String>,
-    pub countdown_until: Option<Instant>,
-    pub recording_since: Option<Instant>,
+    countdown_until: Option<Instant>,
+    recording_since: Option<Instant>,
     pub status: DeviceStatus,
+    /// The status bar's messages (true: an error), newest last.
     pub messages: VecDeque<(bool, String)>,
+    /// The recording IMUs' live traces.
+    pub imu_live: Option<crate::run::imu::SharedImuLive>,
+    /// A write failed in the last run (the banner on the operator screen,
+    /// until the next run starts).
+    pub write_failure: Option<crate::run::disk::WriteFailure>,
+    /// The last stopped run's folder, and its data once loaded.
+    pub last_run: Option<PathBuf>,
+    pub last_run_data: Option<RunData>,
+    pub solves: Vec<super::solver::SolveTask>,
+    /// When the last Stop was pressed (the auto solve counts from it).
+    stop_pressed: Option<Instant>,
+    /// A run just stopped whose operator-screen load and runs-list rescan
+    /// wait for its auto-solve.
+    after_stop: Option<PathBuf>,
+    /// A stop signal (SIGINT/SIGTERM) and whether a run was recording then:
+    /// the run is stopped as by Stop, marked cut, and the window closes.
+    signal_stop: Option<(i32, bool)>,
+    /// The run a stop signal ended is saved and marked.
+    pub signal_run_saved: bool,
+    timing: FrameTimes,
+    // Each panel's own state.
     pub tab: Tab,
     pub operator: OperatorState,
     pub calib: CalibrationWizard,
@@ -71,33 +103,40 @@ pub struct App {
     pub overlay: OverlayState,
     pub browser: BrowserState,
     pub athlete: AthleteState,
-    pub preview: LivePreview,
-    pub last_run: Option<PathBuf>,
-    pub last_run_data: Option<RunData>,
+    pub digitiser: super::digitiser::DigitiserState,
+    /// What the panels asked for this frame (applied after they ran).
+    commands: Vec<Command>,
+}
+
+/// The live resources: threads, channels and jobs (nothing here is saved).
+struct Resources {
+    /// The rig thread: devices, recorder and run controller.
+    rig: Option<Rig>,
+    /// The recorder's live buffer, once the devices are up.
+    live: Option<Arc<Mutex<LiveBuffer>>>,
+    /// The background solver.
+    solver: Option<crate::model::queue::SolverQueue>,
     last_run_job: Option<Job<Result<RunData, String>>>,
     mean_job: Option<Job<Result<MeanWindow, String>>>,
-    pub timing: FrameTimes,
-    pub walkthrough: Option<Walkthrough>,
-    /// The background solver (live resource, not saved).
-    pub solver: Option<crate::model::queue::SolverQueue>,
-    pub solves: Vec<super::solver::SolveTask>,
-    /// When the last Stop was pressed (the auto solve counts from it).
-    pub stop_pressed: Option<Instant>,
-    /// A run just stopped whose operator-screen load and runs-list rescan
-    /// wait for its auto-solve.
-    pub after_stop: Option<PathBuf>,
-    /// A stop signal (SIGINT/SIGTERM) and whether a run was recording then:
-    /// the run is stopped as by Stop, marked cut, and the window closes.
-    pub signal_stop: Option<(i32, bool)>,
-    /// The run a stop signal ended is saved and marked.
-    pub signal_run_saved: bool,
-    /// The recording IMUs' live traces.
-    pub imu_live: Option<crate::run::imu::SharedImuLive>,
-    pub digitiser: super::digitiser::DigitiserState,
-    /// A write failed in the last run (the banner on the operator screen,
-    /// until the next run starts).
-    pub write_failure: Option<crate::run::disk::WriteFailure>,
     ctx: egui::Context,
+}
+
+/// The panels' view of the session, borrowed field by field from the app
+/// so that it can sit beside a `&mut` to one panel's own state.
+macro_rules! panel_ctx {
+    ($app:ident) => {
+        PanelCtx {
+            settings: &mut $app.settings,
+            run_state: $app.run_state,
+            busy: $app.busy.as_deref(),
+            has_rig: $app.res.rig.is_some(),
+            rig_ready: $app.res.rig.is_some() && $app.res.live.is_some(),
+            simulated: $app.simulated,
+            status: &$app.status,
+            solves: &$app.solves,
+            out: &mut $app.commands,
+        }
+    };
 }
 
 impl App {
@@ -106,8 +145,15 @@ impl App {
     pub fn new(ctx: &egui::Context, settings: Settings, start_rig: bool) -> Self {
         let mut app = Self {
             settings,
-            rig: None,
-            live: None,
+            res: Resources {
+                rig: None,
+                live: None,
+                solver: Some(super::solver::new_queue(ctx)),
+                last_run_job: None,
+                mean_job: None,
+                ctx: ctx.clone(),
+            },
+            walkthrough: None,
             simulated: false,
             run_state: RunState::Idle,
             busy: None,
@@ -115,30 +161,25 @@ impl App {
             recording_since: None,
             status: DeviceStatus::default(),
             messages: VecDeque::new(),
-            tab: Tab::Operator,
-            operator: OperatorState::default(),
-            calib: CalibrationWizard::default(),
-            feedback: FeedbackState::default(),
-            overlay: OverlayState::default(),
-            browser: BrowserState::default(),
-            athlete: AthleteState::default(),
-            preview: LivePreview::new(ctx),
+            imu_live: None,
+            write_failure: None,
             last_run: None,
             last_run_data: None,
-            last_run_job: None,
-            mean_job: None,
-            timing: FrameTimes::default(),
-            walkthrough: None,
-            solver: Some(super::solver::new_queue(ctx)),
             solves: Vec::new(),
             stop_pressed: None,
             after_stop: None,
             signal_stop: None,
             signal_run_saved: false,
-            imu_live: None,
+            timing: FrameTimes::default(),
+            tab: Tab::Operator,
+            operator: OperatorState::new(ctx),
+            calib: CalibrationWizard::default(),
+            feedback: FeedbackState::default(),
+            overlay: OverlayState::default(),
+            browser: BrowserState::default(),
+            athlete: AthleteState::default(),
             digitiser: Default::default(),
-            write_failure: None,
-            ctx: ctx.clone(),
+            commands: Vec::new(),
         };
         if start_rig {
             app.start_rig();
@@ -171,8 +212,8 @@ impl App {
     }
 
     pub fn start_rig(&mut self) {
-        self.rig = None;
-        self.live = None;
+        self.res.rig = None;
+        self.res.live = None;
         let name = self.settings.session_name.trim();
         if !name.is_empty()
             && let Err(e) = crate::run::store::validate_session_name(name)
@@ -180,7 +221,7 @@ impl App {
             self.error(e.to_string());
             return;
         }
-        let ctx = self.ctx.clone();
+        let ctx = self.res.ctx.clone();
         let cfg = RigConfig {
             simulate: self.settings.simulate,
             daq_port: self.settings.daq_port.clone(),
@@ -189,15 +230,15 @@ impl App {
             seed: self.settings.demo_seed,
             session: self.settings.session_dir(),
         };
-        self.rig = Some(Rig::spawn(cfg, Arc::new(move || ctx.request_repaint())));
+        self.res.rig = Some(Rig::spawn(cfg, Arc::new(move || ctx.request_repaint())));
     }
 
     pub fn ctx(&self) -> &egui::Context {
-        &self.ctx
+        &self.res.ctx
     }
 
     pub fn rig_ready(&self) -> bool {
-        self.rig.is_some() && self.live.is_some()
+        self.res.rig.is_some() && self.res.live.is_some()
     }
 
     pub fn recording(&self) -> bool {
@@ -222,7 +263,7 @@ impl App {
                 }
             ));
             if recording {
-                super::operator::press(self, RunAction::Stop);
+                self.press(RunAction::Stop);
             }
         }
         if let Some((_, was_recording)) = self.signal_stop {
@@ -231,6 +272,59 @@ impl App {
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             }
             ctx.request_repaint_after(std::time::Duration::from_millis(50));
+        }
+    }
+
+    /// Queues a solve (its failure to queue goes to the status bar).
+    fn submit_solve(
+        &mut self,
+        dir: PathBuf,
+        settings: crate::model::run_solve::RunSolveSettings,
+        since: Instant,
+    ) {
+        if let Err(e) = super::solver::submit(
+            self.res.solver.as_ref(),
+            &mut self.solves,
+            dir,
+            settings,
+            since,
+        ) {
+            self.error(e);
+        }
+    }
+
+    /// Starts the calibration wizard as its Start button does (the
+    /// walk-through); the rig gets the request after this frame's panels.
+    pub fn start_calibration(&mut self) {
+        calibration::start(&mut self.calib, &mut panel_ctx!(self));
+    }
+
+    /// A run button (or the script, or a stop signal) asks for `a`.
+    pub fn press(&mut self, a: RunAction) {
+        let Some(rig) = &self.res.rig else { return };
+        match a {
+            RunAction::Calibrate => self.tab = Tab::Calibration,
+            RunAction::AcquireZero => rig.send(RigCmd::AcquireZero(self.settings.zero_s)),
+            RunAction::Arm => rig.send(RigCmd::Arm),
+            RunAction::Trigger => {
+                if let Err(e) =
+                    crate::run::store::validate_athlete_id(self.settings.athlete_id.trim())
+                {
+                    self.error(e.to_string());
+                    return;
+                }
+                rig.send(RigCmd::AutoLed(self.settings.auto_led));
+                rig.send(RigCmd::Trigger {
+                    countdown_s: self.settings.countdown_s,
+                    setup: operator::setup_of(&self.settings),
+                });
+            }
+            RunAction::Stop => {
+                self.stop_pressed = Some(Instant::now());
+                rig.send(RigCmd::Stop);
+            }
+            RunAction::Reset => rig.send(RigCmd::Reset),
+            RunAction::CountdownDone | RunAction::MeanWindow => {}
         }
     }
 
@@ -251,14 +345,14 @@ impl App {
     pub fn open_in_feedback(&mut self, dir: PathBuf) {
         let loaded = self.feedback.run.as_ref().is_some_and(|r| r.dir == dir);
         if !loaded {
-            self.feedback.open(dir, &self.ctx);
+            self.feedback.open(dir, &self.res.ctx);
         }
         self.tab = Tab::Feedback;
     }
 
     /// Stores a mean window in the run's run.json (job thread).
     pub fn save_mean_window(&mut self, dir: PathBuf, a: f64, b: f64) {
-        self.mean_job = Some(Job::spawn("mean window", &self.ctx, move || {
+        self.res.mean_job = Some(Job::spawn("mean window", &self.res.ctx, move || {
             crate::run::controller::set_mean_window(&dir, a, b).map_err(|e| e.to_string())
         }));
     }
@@ -266,10 +360,10 @@ impl App {
     /// Routes the rig's events, within a small time budget per frame.
     fn rig_events(&mut self) {
         let budget = Instant::now() + Duration::from_millis(3);
-        while let Some(ev) = self.rig.as_ref().and_then(|r| r.events.try_recv().ok()) {
+        while let Some(ev) = self.res.rig.as_ref().and_then(|r| r.events.try_recv().ok()) {
             match ev {
                 RigEvent::Started { live, simulated } => {
-                    self.live = Some(live);
+                    self.res.live = Some(live);
                     self.simulated = simulated;
                     self.info(if simulated {
                         "demo mode: simulated DAQ box and camera".into()
@@ -326,13 +420,13 @@ impl App {
                             label: None,
                             ..self.settings.solve.clone()
                         };
-                        super::solver::submit(self, dir.clone(), s, since);
+                        self.submit_solve(dir.clone(), s, since);
                     }
                     // The solve and the feedback screen's load first (on two
                     // cores the results are on screen sooner); the operator
                     // screen's copy of the run and the runs list after the
                     // solve (see `after_stop`).
-                    self.feedback.open(dir.clone(), &self.ctx);
+                    self.feedback.open(dir.clone(), &self.res.ctx);
                     self.after_stop = Some(dir);
                 }
                 RigEvent::Status(s) => self.status = *s,
@@ -355,11 +449,11 @@ impl App {
                 }
             }
             if Instant::now() > budget {
-                self.ctx.request_repaint();
+                self.res.ctx.request_repaint();
                 break;
             }
         }
-        match poll_job(&mut self.last_run_job) {
+        match poll_job(&mut self.res.last_run_job) {
             Some(Ok(r)) => {
                 self.operator.traces.cursor_s = r.t_range().0;
                 self.last_run_data = Some(r);
@@ -367,16 +461,32 @@ impl App {
             Some(Err(e)) => self.error(e),
             None => {}
         }
-        super::solver::poll_events(self);
+        let news = super::solver::poll_events(self.res.solver.as_ref(), &mut self.solves);
+        for (err, m) in news.messages {
+            if err { self.error(m) } else { self.info(m) }
+        }
+        self.timing.stop_to_results_s.extend(news.auto_took_s);
+        for (dir, label) in news.finished {
+            if self.feedback.run.as_ref().is_some_and(|r| r.dir == dir) {
+                self.feedback
+                    .results
+                    .reload(&dir, label.clone(), &self.res.ctx);
+                if let Some(r) = self.feedback.run.as_mut() {
+                    r.results = super::rundata::read_results(&dir);
+                }
+            }
+        }
         if let Some(d) = self.after_stop.clone()
             && !self.solves.iter().any(|t| t.run_dir == d && t.active())
         {
             self.after_stop = None;
-            self.last_run_job = Some(Job::spawn("open last run", &self.ctx, move || load_run(&d)));
+            self.res.last_run_job = Some(Job::spawn("open last run", &self.res.ctx, move || {
+                load_run(&d)
+            }));
             let root = self.settings.data_root.clone();
-            self.browser.rescan(&root, &self.ctx);
+            self.browser.rescan(&root, &self.res.ctx);
         }
-        match poll_job(&mut self.mean_job) {
+        match poll_job(&mut self.res.mean_job) {
             Some(Ok(w)) => self.info(format!(
                 "mean window {:.2}–{:.2} s saved: {:.3} ± {:.3} m/s, {} peaks, {} troughs",
                 w.from_s,
@@ -402,7 +512,7 @@ impl App {
         let root = self.settings.data_root.clone();
         self.browser.poll(&root, &ctx);
         if self.walkthrough.is_some() {
-            walkthrough_step(self);
+            super::walkthrough::step(self);
         }
         egui::Panel::top("tabs").show(ui, |ui| {
             ui.horizontal(|ui| {
@@ -429,14 +539,40 @@ impl App {
             }
         });
         egui::CentralPanel::default().show(ui, |ui| match self.tab {
-            Tab::Operator => operator::show(ui, self),
-            Tab::Calibration => calibration::show(ui, self),
-            Tab::Feedback => feedback::show(ui, self),
-            Tab::Overlay => overlay::show(ui, self),
-            Tab::Digitise => super::digitiser::show(ui, self),
-            Tab::Browser => browser::show(ui, self),
+            Tab::Operator => {
+                let feed = OperatorFeed {
+                    live: self.res.live.as_deref(),
+                    imu_live: self.imu_live.as_ref(),
+                    has_last_run: self.last_run.is_some(),
+                    last_run: self.last_run_data.as_ref(),
+                    countdown_until: self.countdown_until,
+                    recording_since: self.recording_since,
+                    write_failure: self.write_failure.as_ref(),
+                };
+                operator::show(ui, &mut self.operator, &mut panel_ctx!(self), feed)
+            }
+            Tab::Calibration => calibration::show(ui, &mut self.calib, &mut panel_ctx!(self)),
+            Tab::Feedback => feedback::show(ui, &mut self.feedback, &mut panel_ctx!(self)),
+            Tab::Overlay => overlay::show(
+                ui,
+                &mut self.overlay,
+                &mut panel_ctx!(self),
+                &self.browser.entries,
+            ),
+            Tab::Digitise => super::digitiser::show(
+                ui,
+                &mut self.digitiser,
+                self.feedback.run.as_ref(),
+                self.feedback.frames.as_mut(),
+            ),
+            Tab::Browser => browser::show(ui, &mut self.browser, &mut panel_ctx!(self)),
         });
-        athlete::show_viewport(&ctx, self);
+        if self.athlete.open {
+            let (st, feed) = self.athlete_feed(&ctx);
+            athlete::show_viewport(&ctx, st, feed);
+        }
+        let commands = std::mem::take(&mut self.commands);
+        self.apply(commands);
         let solving = self.solves.iter().any(|t| t.active());
         if self.recording()
             || self.run_state == RunState::Countdown
@@ -449,6 +585,90 @@ impl App {
         }
         let rec = self.recording();
         self.timing.add_ui(started.elapsed().as_secs_f64(), rec);
+    }
+
+    /// The athlete screen's view: live while a run is armed or recording
+    /// (or no run is open), else the feedback screen's run at its cursor;
+    /// beside the athlete screen's own state.
+    fn athlete_feed(
+        &mut self,
+        ctx: &egui::Context,
+    ) -> (&mut AthleteState, athlete::AthleteFeed<'_>) {
+        let live = matches!(
+            self.run_state,
+            RunState::Armed | RunState::Countdown | RunState::Recording
+        ) || self.feedback.run.is_none();
+        let fb = &mut self.feedback;
+        let texture = if live {
+            self.operator.preview.texture.clone()
+        } else {
+            match (&mut fb.frames, fb.wanted_frame) {
+                (Some(c), Some(w)) => c.get(ctx, w, 0).map(|x| x.1),
+                _ => None,
+            }
+        };
+        let review = match &fb.run {
+            Some(run) if !live => Some(athlete::Review {
+                run,
+                cursor_s: fb.traces.cursor_s,
+                results: fb.results.current().map(|s| &s.results),
+                series: fb.results.series.as_ref(),
+                solving: self
+                    .solves
+                    .iter()
+                    .any(|t| t.active() && t.run_dir == run.dir),
+            }),
+            _ => None,
+        };
+        let feed = athlete::AthleteFeed {
+            athlete_id: &self.settings.athlete_id,
+            live_trace: &self.operator.live,
+            last_run: self.last_run_data.as_ref(),
+            review,
+            texture,
+        };
+        (&mut self.athlete, feed)
+    }
+
+    /// Does what the panels asked for, in their order.
+    fn apply(&mut self, commands: Vec<Command>) {
+        for c in commands {
+            match c {
+                Command::Press(a) => self.press(a),
+                Command::Rig(c) => {
+                    if let Some(r) = &self.res.rig {
+                        r.send(c);
+                    }
+                }
+                Command::CalReply(c) => {
+                    if let Some(r) = &self.res.rig {
+                        r.cal_reply(c);
+                    }
+                }
+                Command::Led(on) => {
+                    if let Some(r) = &self.res.rig {
+                        r.send(RigCmd::Led(on));
+                        self.status.led = on;
+                    }
+                }
+                Command::Busy(b) => self.busy = Some(b),
+                Command::OpenInFeedback(dir) => self.open_in_feedback(dir),
+                Command::SaveMeanWindow { dir, from_s, to_s } => {
+                    self.save_mean_window(dir, from_s, to_s)
+                }
+                Command::Solve {
+                    dir,
+                    settings,
+                    since,
+                } => self.submit_solve(dir, *settings, since),
+                Command::CancelSolve(job) => {
+                    if let Some(q) = &self.res.solver {
+                        q.cancel(job);
+                    }
+                }
+                Command::DismissWriteFailure => self.write_failure = None,
+            }
+        }
     }
 
     fn devices_settings(&mut self, ui: &mut egui::Ui) {
@@ -503,272 +723,13 @@ impl eframe::App for App {
     fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
         eprintln!("{}", self.report_timing());
         // Stops a recording cleanly and the devices.
-        self.rig = None;
+        self.res.rig = None;
         // Queued solves are dropped; a running one finishes its run.
-        if let Some(q) = self.solver.take() {
+        if let Some(q) = self.res.solver.take() {
             for t in self.solves.iter().filter(|t| t.active()) {
                 q.cancel(t.job);
             }
             q.shutdown();
         }
-    }
-}
-
-pub fn save_png(path: &std::path::Path, img: &egui::ColorImage) -> Result<(), String> {
-    use plotters::prelude::*;
-    let [w, h] = img.size;
-    let rgb: Vec<u8> = img
-        .pixels
-        .iter()
-        .flat_map(|p| [p.r(), p.g(), p.b()])
-        .collect();
-    if let Some(d) = path.parent() {
-        std::fs::create_dir_all(d).map_err(|e| e.to_string())?;
-    }
-    let root = BitMapBackend::new(path, (w as u32, h as u32)).into_drawing_area();
-    let el = BitMapElement::with_owned_buffer((0, 0), (w as u32, h as u32), rgb)
-        .ok_or("bad screenshot buffer")?;
-    root.draw(&el).map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
-}
-
-/// The scripted walk-through (POOLSIDE_WALKTHROUGH=<dir>): calibrate,
-/// record three runs button by button, review the last on the feedback
-/// screen, overlay all three, open the athlete screen, take a screenshot
-/// of each, export, print the frame times and quit.
-pub struct Walkthrough {
-    pub dir: PathBuf,
-    step: u32,
-    since: Instant,
-    runs_done: usize,
-    pub runs: usize,
-    pub record_s: f64,
-}
-
-impl Walkthrough {
-    pub fn new(dir: PathBuf) -> Self {
-        Self {
-            dir,
-            step: 0,
-            since: Instant::now(),
-            runs_done: 0,
-            runs: 3,
-            record_s: 10.0,
-        }
-    }
-}
-
-/// Asks for a screenshot of `viewport`; it is saved off the UI thread.
-fn shot(app: &App, name: &str, viewport: egui::ViewportId) {
-    let Some(w) = &app.walkthrough else { return };
-    let path = w.dir.join(format!("{name}.png"));
-    app.ctx.send_viewport_cmd_to(
-        viewport,
-        egui::ViewportCommand::Screenshot(egui::ScreenshotCallback::new(move |img| {
-            std::thread::spawn(move || match save_png(&path, &img) {
-                Ok(()) => eprintln!("screenshot {}", path.display()),
-                Err(e) => eprintln!("screenshot {}: {e}", path.display()),
-            });
-        })),
-    );
-}
-
-fn walkthrough_step(app: &mut App) {
-    let Some(w) = app.walkthrough.as_ref() else {
-        return;
-    };
-    let (step, el) = (w.step, w.since.elapsed().as_secs_f64());
-    let record_s = w.record_s;
-    let next = |app: &mut App| {
-        if let Some(w) = app.walkthrough.as_mut() {
-            w.step += 1;
-            w.since = Instant::now();
-        }
-    };
-    let goto = |app: &mut App, s: u32| {
-        if let Some(w) = app.walkthrough.as_mut() {
-            w.step = s;
-            w.since = Instant::now();
-        }
-    };
-    let idle = app.busy.is_none();
-    let root = egui::ViewportId::ROOT;
-    app.ctx.request_repaint();
-    if app.athlete.open {
-        app.ctx.request_repaint_of(athlete::viewport_id());
-    }
-    match step {
-        // Devices up: calibrate with the simulated weights.
-        0 if app.rig_ready() && app.status.daq_connected && el > 2.0 => {
-            app.tab = Tab::Calibration;
-            app.settings.calibration_record_s = 1.0;
-            app.calib.auto_confirm = true;
-            calibration::start(app);
-            next(app);
-        }
-        1 if matches!(app.calib.stage, calibration::Stage::Done(_)) && idle && el > 1.0 => {
-            shot(app, "calibration", root);
-            next(app);
-        }
-        2 if el > 1.0 => {
-            app.tab = Tab::Operator;
-            app.settings.description = format!(
-                "UUS T1 trial {}",
-                app.walkthrough
-                    .as_ref()
-                    .map(|w| w.runs_done + 1)
-                    .unwrap_or(1)
-            );
-            operator::press(app, RunAction::AcquireZero);
-            next(app);
-        }
-        3 if app.run_state == RunState::Zeroed && idle && el > 0.5 => {
-            operator::press(app, RunAction::Arm);
-            next(app);
-        }
-        4 if app.run_state == RunState::Armed && el > 1.0 => {
-            if app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) {
-                shot(app, "operator-armed", root);
-            }
-            operator::press(app, RunAction::Trigger);
-            next(app);
-        }
-        5 if app.run_state == RunState::Recording => next(app),
-        6 if el > record_s * 0.75
-            // The first run is short (about ten kicks), for the
-            // Stop-to-results figure; the others long enough to race 15 m.
-            || (app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0)
-                && el > 4.5 * 0.75) =>
-        {
-            if app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) {
-                shot(app, "operator", root);
-            }
-            next(app);
-        }
-        7 if el > record_s * 0.25
-            || (app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0) && el > 4.5 * 0.25) =>
-        {
-            operator::press(app, RunAction::Stop);
-            next(app);
-        }
-        8 if app.run_state == RunState::Stopped
-            && app.last_run_data.is_some()
-            && idle
-            && el > 1.0 =>
-        {
-            if app.walkthrough.as_ref().is_some_and(|w| w.runs_done == 0)
-                && let Some(r) = &app.last_run_data
-            {
-                let (a, b) = r.t_range();
-                let (x, y) = (a + 0.3 * (b - a), a + 0.7 * (b - a));
-                app.operator.traces.set_span(r, x, y);
-                shot(app, "operator-stopped", root);
-            }
-            next(app);
-        }
-        9 if el > 1.0 => {
-            operator::press(app, RunAction::Reset);
-            next(app);
-        }
-        10 if app.run_state == RunState::Idle && el > 0.5 => {
-            let w = app.walkthrough.as_mut().expect("walkthrough");
-            w.runs_done += 1;
-            if w.runs_done < w.runs {
-                goto(app, 2);
-            } else {
-                next(app);
-            }
-        }
-        // Review the last run on the feedback screen, once solved.
-        11 if app.feedback.run.is_some()
-            && (app.feedback.results.series.is_some() || el > 60.0)
-            && !app.solves.iter().any(|t| t.active()) =>
-        {
-            app.tab = Tab::Feedback;
-            if let Some(r) = &app.feedback.run {
-                let (a, b) = r.t_range();
-                app.feedback.traces.cursor_s = a + 0.55 * (b - a);
-                let (x, y) = (a + 0.3 * (b - a), a + 0.8 * (b - a));
-                app.feedback.traces.set_span(r, x, y);
-            }
-            next(app);
-        }
-        12 if el > 1.5 && app.feedback.shown_frame == app.feedback.wanted_frame => {
-            shot(app, "feedback", root);
-            if let Some(r) = &app.feedback.run {
-                let fig = super::export::FeedbackFigure::of(
-                    r,
-                    app.feedback.traces.cursor_s,
-                    app.feedback.traces.span,
-                );
-                let out = app.settings.export_dir();
-                let dir = r.dir.clone();
-                let id = r.meta.run_id.clone();
-                app.feedback.export = Some(Job::spawn("export", &app.ctx, move || {
-                    let mut v = fig.export(&out)?;
-                    v.extend(super::export::run_csv(&dir, &id, &out)?);
-                    v.push(super::export::video_clip(&dir, &id, &out)?);
-                    Ok(v)
-                }));
-            }
-            next(app);
-        }
-        // Overlay the three runs.
-        13 if app.feedback.export.is_none() && el > 1.0 => {
-            app.tab = Tab::Overlay;
-            let n = app.walkthrough.as_ref().map(|w| w.runs).unwrap_or(3);
-            // The two newest runs of this session and the newest of each
-            // other session (scripts/walkthrough.sh records a t2 run there).
-            let session = app.settings.session_dir();
-            let mut dirs: Vec<PathBuf> = Vec::new();
-            for e in app.browser.entries.iter().rev() {
-                let mine = e.session_dir == session;
-                let taken = dirs
-                    .iter()
-                    .filter(|d| d.starts_with(&e.session_dir))
-                    .count();
-                if dirs.len() < n && taken < if mine { 2 } else { 1 } {
-                    dirs.push(e.dir.clone());
-                }
-            }
-            app.overlay.selected = dirs;
-            app.overlay.align_on = overlay::AlignOn::FirstLed;
-            app.overlay.load_selected(&app.ctx.clone());
-            next(app);
-        }
-        14 if !app.overlay.aligned.is_empty() && el > 1.5 => {
-            shot(app, "overlay", root);
-            next(app);
-        }
-        15 if el > 1.0 => {
-            app.tab = Tab::Browser;
-            let out = app.settings.export_dir();
-            let entries = app.browser.entries.clone();
-            app.browser.export = Some(Job::spawn("export xlsx", &app.ctx, move || {
-                std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
-                let p = out.join("poolside-runs.xlsx");
-                super::export::database_xlsx(&entries, &p).map(|_| vec![p])
-            }));
-            next(app);
-        }
-        16 if el > 1.5 => {
-            shot(app, "browser", root);
-            app.tab = Tab::Feedback;
-            app.athlete.open = true;
-            eprintln!("walkthrough: athlete screen open");
-            next(app);
-        }
-        17 if el > 8.0 => {
-            shot(app, "athlete", athlete::viewport_id());
-            next(app);
-        }
-        // The athlete window answers the screenshot on its next paint.
-        18 if el > 6.0 => {
-            eprintln!("{}", app.report_timing());
-            app.ctx
-                .send_viewport_cmd_to(root, egui::ViewportCommand::Close);
-            next(app);
-        }
-        _ => {}
     }
 }
