@@ -526,7 +526,7 @@ impl Worker {
                         s.notes.join("; ")
                     )));
                 } else {
-                    for n in s.notes {
+                    for n in s.notes.into_iter().filter(|l| !is_routine_imu_line(l)) {
                         self.out.send(RigEvent::Info(n));
                     }
                 }
@@ -540,7 +540,9 @@ impl Worker {
     fn stop_imus(&mut self) {
         if self.imu.is_some() || self.demo.as_ref().is_some_and(Demo::has_imus) {
             let (_, lines, failure) = stop_with_failure(self.imu.take());
-            for l in lines {
+            // Only what went wrong: the counts are in imu.json, and routine
+            // lines would push the run's own messages out of the app's list.
+            for l in lines.into_iter().filter(|l| !is_routine_imu_line(l)) {
                 self.out.send(RigEvent::Info(l));
             }
             if let Some(f) = failure
@@ -633,4 +635,11 @@ impl Worker {
         self.busy(None);
         self.last_status = Instant::now() - Duration::from_secs(10);
     }
+}
+
+/// An IMU line that reports no failure (counts, "IMUs: 4 streaming", the
+/// angles' outcome, all in imu.json): the app lists only failures, as the
+/// run's own messages must not be pushed out of its list.
+fn is_routine_imu_line(l: &str) -> bool {
+    !(l.starts_with("IMU FAILED") || l.starts_with("IMU files:"))
 }
