@@ -1,11 +1,11 @@
 //! Benchmarks printed by `poolside bench` (figures, not asserted timings).
 
 use crate::acquisition::daq::DaqReaderConfig;
+use crate::acquisition::units::DaqUnits;
 use crate::clock::SessionClock;
 use crate::protocol::daq::{DeviceMessage, FrameDecoder, MAX_FRAME, Sample};
-use crate::recorder::Station;
-use crate::run::calibration::DaqUnits;
 use crate::sim::daq::{DaqSimConfig, DaqSimulator};
+use crate::station::recorder::Station;
 use std::time::Instant;
 
 /// CPU seconds (user + system) used by this process so far.
@@ -125,10 +125,10 @@ pub fn daq(seconds: f64, rate_hz: u16, analog: u8) -> Result<(), String> {
 
 /// Seek-and-decode times on a 60 s, 50 fps synthetic video.
 pub fn video(seconds: f64, fps: f64, seeks: usize) -> Result<(), String> {
+    use crate::sim::render::{RenderSettings, add_noise, render};
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
     use crate::video::avi::{AviReader, AviWriter};
     use crate::video::image::RgbImage;
-    use crate::video::render::{RenderSettings, add_noise, render};
     let dir = std::env::temp_dir().join(format!("poolside-bench-video-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
@@ -137,7 +137,7 @@ pub fn video(seconds: f64, fps: f64, seeks: usize) -> Result<(), String> {
     let s = RenderSettings::default();
     let n = (seconds * fps).round() as usize;
     let mut img = RgbImage::new(s.width, s.height);
-    let mut rng = crate::sim::rng::Rng::new(7);
+    let mut rng = crate::rng::Rng::new(7);
     let mut w = AviWriter::create(
         &path,
         s.width as u32,
@@ -187,8 +187,9 @@ pub fn video(seconds: f64, fps: f64, seeks: usize) -> Result<(), String> {
 /// `poolside bench imu`: four simulated Shimmer3s at `rate_hz` through
 /// ptys, the real readers and the IMU recorder, for `seconds`.
 pub fn imu(seconds: f64, rate_hz: f64) -> Result<(), String> {
-    use crate::run::imu::{ImuOptions, ImuRecorder, ImuSensorSpec};
+    use crate::run::imu::ImuOptions;
     use crate::sim::shimmer::{CalibrationPosture, spawn_four};
+    use crate::station::imu::{ImuRecorder, ImuSensorSpec};
     if !(seconds > 0.0 && rate_hz > 0.0) {
         return Err("--seconds and --rate must be positive".into());
     }
@@ -311,7 +312,7 @@ pub fn muscles(kicks: f64, rate_hz: f64) -> Result<(), String> {
 
 /// A synthetic solver input: the virtual swimmer's true points (t1) for
 /// `kicks` kicks at 50 fps, the measured velocity at 1 kHz.
-pub fn synthetic_solve_input(kicks: usize) -> crate::model::solve::SolveInput {
+pub fn synthetic_solve_input(kicks: usize) -> crate::model::chain::SolveInput {
     synthetic_solve_input_for(kicks, crate::sim::swimmer::Technique::T1)
 }
 
@@ -319,9 +320,9 @@ pub fn synthetic_solve_input(kicks: usize) -> crate::model::solve::SolveInput {
 pub fn synthetic_solve_input_for(
     kicks: usize,
     technique: crate::sim::swimmer::Technique,
-) -> crate::model::solve::SolveInput {
-    use crate::model::kinematics::{N_POINTS, PointSeries, Units};
-    use crate::model::solve::{SolveInput, SolveSettings, VelocityInput};
+) -> crate::model::chain::SolveInput {
+    use crate::body::points::{N_POINTS, PointSeries, Units};
+    use crate::model::chain::{SolveInput, SolveSettings, VelocityInput};
     use crate::sim::swimmer::{SwimmerParams, VirtualSwimmer};
     let sw = VirtualSwimmer::new(SwimmerParams::preset(technique, 1));
     let fps = 50.0;
@@ -355,7 +356,7 @@ pub fn solve(kicks: usize, technique: crate::sim::swimmer::Technique) -> Result<
     let mut last = None;
     for _ in 0..15 {
         let t0 = Instant::now();
-        let out = crate::model::solve::solve(&input).map_err(|e| e.to_string())?;
+        let out = crate::model::chain::solve_chain(&input).map_err(|e| e.to_string())?;
         times.push(t0.elapsed().as_secs_f64());
         last = Some(out);
     }
@@ -410,12 +411,12 @@ pub fn render_exposure(
     sw: &crate::sim::swimmer::VirtualSwimmer,
     end_s: f64,
     fps: f64,
-    rs: &crate::video::render::RenderSettings,
-    rng: &mut crate::sim::rng::Rng,
-    scratch: &mut crate::video::render::ExposureScratch,
+    rs: &crate::sim::render::RenderSettings,
+    rng: &mut crate::rng::Rng,
+    scratch: &mut crate::sim::render::ExposureScratch,
     out: &mut crate::video::image::RgbImage,
 ) -> f64 {
-    use crate::video::render;
+    use crate::sim::render;
     let (a, b) = render::exposure_window(end_s, 1.0 / fps, rs);
     render::render_exposure(sw, a, b, 0.0, rs, scratch, out);
     render::add_noise(out, rs.noise_sd, rng);
@@ -424,10 +425,10 @@ pub fn render_exposure(
 
 pub fn tracking(frames: usize) -> Result<(), String> {
     use crate::body::MARKED;
-    use crate::sim::rng::Rng;
+    use crate::rng::Rng;
+    use crate::sim::render::{RenderSettings, view_at};
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
     use crate::video::image::RgbImage;
-    use crate::video::render::{RenderSettings, view_at};
     use crate::video::tracking::{TrackerSettings, detect, track};
     let sw = VirtualSwimmer::new(SwimmerParams::preset(Technique::T1, 1));
     let rs = RenderSettings {
@@ -476,7 +477,7 @@ pub fn tracking(frames: usize) -> Result<(), String> {
             let p = v.to_px(pose.get(l), &rs);
             let q = f.points[l.index()];
             se[l.index()] += (p[0] - q.px[0]).powi(2) + (p[1] - q.px[1]).powi(2);
-            if q.confidence < crate::model::kinematics::LOW_CONFIDENCE {
+            if q.confidence < crate::body::points::LOW_CONFIDENCE {
                 low += 1;
             }
         }
@@ -578,15 +579,16 @@ pub fn feedback(seconds: f64, blur: bool, repeats: usize) -> Result<(), String> 
 }
 
 fn stages(dir: &std::path::Path, repeats: usize) -> Result<(), String> {
-    use crate::model::solve::{RunOverrides, input_from_run, solve, write_outputs};
+    use crate::model::chain::solve_chain as solve;
     use crate::run::store::RunMeta;
+    use crate::solve_run::{RunOverrides, input_from_run, write_outputs};
     use std::time::Instant;
     let dir = dir.to_path_buf();
     let mut rows: Vec<[f64; 6]> = Vec::new();
     for _ in 0..repeats.max(1) {
         let mut meta = RunMeta::load(&dir).map_err(|e| e.to_string())?;
         let t0 = Instant::now();
-        crate::run::controller::finish_run(&dir, &mut meta, false).map_err(|e| e.to_string())?;
+        crate::station::finish::finish_run(&dir, &mut meta, false).map_err(|e| e.to_string())?;
         meta.save(&dir).map_err(|e| e.to_string())?;
         let t1 = Instant::now();
         let input = input_from_run(&dir, &RunOverrides::default()).map_err(|e| e.to_string())?;

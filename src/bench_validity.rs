@@ -196,7 +196,7 @@ pub fn run_case(exe: &Path, session: &Path, case: &Case) -> Result<CaseResult, S
         .quality
         .checks
         .iter()
-        .filter(|c| c.outcome != crate::run::results::Verdict::Valid)
+        .filter(|c| c.outcome != crate::model::quality::Verdict::Valid)
         .map(|c| {
             if c.muscles {
                 format!("muscles: {}", c.message)

@@ -1,11 +1,11 @@
 //! `poolside solve`: the kinematics → thrust chain on a saved run or on a
 //! kinematics CSV (`docs/kinematics.md`).
 
+use crate::body::points::PointSeries;
 use crate::model::body::BodyModel;
 use crate::model::chain::{
     Smoothing, SolveInput, SolveSettings, VelocityInput, solve_chain, summary,
 };
-use crate::model::kinematics::PointSeries;
 use crate::model::recruitment::{Criterion, RecruitmentSettings};
 use crate::solve_run::{
     RunOverrides, RunSolveSettings, input_from_run, solve_saved_run, write_outputs,

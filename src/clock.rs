@@ -328,7 +328,7 @@ impl ClockFit {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::rng::Rng;
+    use crate::rng::Rng;
 
     #[test]
     fn unwrap_24_bit_across_rollover() {

@@ -2,7 +2,7 @@
 
 mod common;
 
-use poolside::run::calibration::ForceCalibration;
+use poolside::acquisition::units::ForceCalibration;
 use poolside::run::store::RunMeta;
 use poolside::sim::daq::DaqSimConfig;
 

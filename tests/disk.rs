@@ -14,14 +14,15 @@ mod common;
 mod ui_helpers;
 
 use poolside::acquisition::daq::DaqReaderConfig;
+use poolside::acquisition::units::DaqUnits;
 use poolside::clock::SessionClock;
-use poolside::recorder::Station;
-use poolside::run::calibration::DaqUnits;
-use poolside::run::controller::{OpenState, RunController, RunSetup, open_run};
 use poolside::run::disk::{FaultyDisk, IMU_RESERVE_FILE, RESERVE_FILE};
 use poolside::run::state::RunState;
 use poolside::run::store::{CalibrationRef, DaqTable, RunMeta, RunStatus, SessionDir, Signals};
 use poolside::sim::daq::{DaqSimConfig, DaqSimulator};
+use poolside::station::controller::{RunController, RunSetup};
+use poolside::station::finish::{OpenState, open_run};
+use poolside::station::recorder::Station;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};

@@ -5,8 +5,8 @@ mod common;
 
 use crossbeam_channel::bounded;
 use poolside::acquisition::daq::{DaqEvent, DaqReader, DaqReaderConfig};
+use poolside::acquisition::units::DaqUnits;
 use poolside::clock::SessionClock;
-use poolside::run::calibration::DaqUnits;
 use poolside::run::store::{DaqTable, RunMeta, RunStatus};
 use poolside::sim::daq::{DaqSimConfig, DaqSimulator};
 

@@ -3,12 +3,13 @@
 
 mod common;
 
-use poolside::analysis::imu_angles::{SensorSeries, StillnessSettings, angles_from_sensors};
 use poolside::analysis::orientation::FilterSettings;
+use poolside::body::ImuSegment;
+use poolside::model::imu_angles::{SensorSeries, StillnessSettings, angles_from_sensors};
 use poolside::protocol::shimmer::{
     ChannelId, DataPacket, DeviceCalibration, TICKS_PER_SECOND, channels_for_sensors, sensor_bits,
 };
-use poolside::sim::shimmer::{ImuSegment, ShimmerSimConfig, simulate_offline};
+use poolside::sim::shimmer::{ShimmerSimConfig, simulate_offline};
 use std::f64::consts::PI;
 
 fn rms_deg(err: &[f64]) -> f64 {
@@ -267,9 +268,10 @@ fn timestamp_rollover_maps_to_continuous_session_times() {
     assert!(worst_refit < 1e-6);
 }
 
-use poolside::run::imu::{IMU_ANGLES_FILE, ImuOptions, ImuRecorder, ImuSensorSpec, ImuSummary};
+use poolside::run::imu::{IMU_ANGLES_FILE, ImuOptions, ImuSummary};
 use poolside::sim::shimmer::{CalibrationPosture, spawn_four};
 use poolside::sim::swimmer::SwimmerParams;
+use poolside::station::imu::{ImuRecorder, ImuSensorSpec};
 
 /// Four sensors at 512 Hz through ptys, the real readers and the recorder:
 /// the files, no lost packets, and joint angles against the truth (3° RMS,
@@ -441,7 +443,7 @@ fn a_static_segment_does_not_drift() {
 /// frames after them still decode. Never a panic.
 #[test]
 fn garbage_unknown_channels_and_truncation_are_counted() {
-    let mut rng = poolside::sim::rng::Rng::new(99);
+    let mut rng = poolside::rng::Rng::new(99);
     for round in 0..200 {
         let mut d = HostDecoder::new();
         d.expect(&HostCommand::Inquiry);

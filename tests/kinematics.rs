@@ -8,14 +8,17 @@
 //! acceleration (≤ 0.3 px for the toe).
 
 use poolside::bench::render_exposure;
+use poolside::body::Joint;
+use poolside::body::MARKED;
+use poolside::body::points::LOW_CONFIDENCE;
 use poolside::model::body::BodyModel;
 use poolside::model::chain::{SolveInput, SolveSettings, VelocityInput, solve_chain};
-use poolside::model::kinematics::{JointSeries, LOW_CONFIDENCE};
-use poolside::sim::rng::Rng;
-use poolside::sim::swimmer::{Joint, SwimmerParams, Technique, VirtualSwimmer};
+use poolside::model::kinematics::JointSeries;
+use poolside::rng::Rng;
+use poolside::sim::render::{RenderSettings, view_at};
+use poolside::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
 use poolside::video::image::RgbImage;
-use poolside::video::render::{RenderSettings, view_at};
-use poolside::video::tracking::{MARKED, TrackerSettings, detect, track, track_with_times};
+use poolside::video::tracking::{TrackerSettings, detect, track, track_with_times};
 
 const FPS: f64 = 50.0;
 const T0: f64 = 0.7;
@@ -164,7 +167,7 @@ fn tracked_markers_joint_angles_kicks_and_strouhal_match_truth() {
     let out = solve_chain(&input).unwrap();
     assert_eq!(
         out.quality.thrust_verdict,
-        poolside::run::results::Verdict::Valid,
+        poolside::model::quality::Verdict::Valid,
         "{:?}",
         out.quality.reasons
     );
@@ -210,9 +213,9 @@ fn a_hidden_marker_is_coasted_and_flagged_then_recovered() {
     let mut truth = Vec::new();
     for k in 0..40 {
         let t = 1.0 + k as f64 / FPS;
-        poolside::video::render::render(&sw, t, 0.0, &rs, &mut img);
+        poolside::sim::render::render(&sw, t, 0.0, &rs, &mut img);
         let v = view_at(&sw, t, &rs);
-        let knee = v.to_px(sw.pose(t).get(poolside::sim::swimmer::Landmark::Knee), &rs);
+        let knee = v.to_px(sw.pose(t).get(poolside::body::Landmark::Knee), &rs);
         if (15..18).contains(&k) {
             // Occlude the knee marker with suit colour.
             for y in (knee[1] as usize).saturating_sub(7)..(knee[1] as usize + 8) {
@@ -225,7 +228,7 @@ fn a_hidden_marker_is_coasted_and_flagged_then_recovered() {
         truth.push(knee);
     }
     let tr = track(&dets, &ts);
-    let ki = poolside::sim::swimmer::Landmark::Knee.index();
+    let ki = poolside::body::Landmark::Knee.index();
     for k in 15..18 {
         let p = tr.frames[k].points[ki];
         assert!(p.predicted && p.confidence < LOW_CONFIDENCE);

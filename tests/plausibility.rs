@@ -8,11 +8,12 @@
 mod common;
 
 use crossbeam_channel::bounded;
-use poolside::acquisition::daq_checks::DAQ_FLAGS_FILE;
 use poolside::acquisition::shimmer::{ImuEvent, ShimmerReader, ShimmerReaderConfig};
+use poolside::body::ImuSegment;
 use poolside::clock::SessionClock;
+use poolside::run::daq_flags::DAQ_FLAGS_FILE;
 use poolside::run::store::{DaqTable, RunMeta, RunStatus, Signals};
-use poolside::sim::shimmer::{ImuSegment, ShimmerSimConfig, ShimmerSimulator};
+use poolside::sim::shimmer::{ShimmerSimConfig, ShimmerSimulator};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -6,10 +6,10 @@
 mod common;
 
 use poolside::bench::synthetic_solve_input;
+use poolside::body::Landmark;
+use poolside::body::points::{N_POINTS, PointSeries, Units};
 use poolside::model::chain::{VelocityInput, solve_chain};
-use poolside::model::kinematics::{N_POINTS, PointSeries, Units};
-use poolside::run::results::Verdict;
-use poolside::sim::swimmer::Landmark;
+use poolside::model::quality::Verdict;
 use std::f64::consts::PI;
 
 /// Joint positions along a 1 m body (toe tip = 0).

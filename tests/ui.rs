@@ -10,10 +10,11 @@ mod ui_helpers;
 use eframe::egui;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use poolside::run::calibration::{DEFAULT_G_M_S2, ForceCalibration, Verification};
-use poolside::run::controller::CalibrationOutcome;
+use poolside::acquisition::units::{DEFAULT_G_M_S2, ForceCalibration, Verification};
+use poolside::run::layout::SIGNALS_FILE;
 use poolside::run::state::RunState;
-use poolside::run::store::{RunMeta, RunStatus, SIGNALS_FILE, Signals, SyncCheck};
+use poolside::run::store::{RunMeta, RunStatus, Signals, SyncCheck};
+use poolside::station::controller::CalibrationOutcome;
 use poolside::ui::app::{App, Tab};
 use poolside::ui::calibration::Stage;
 use poolside::ui::settings::Settings;
@@ -554,22 +555,23 @@ fn settings_round_trip_through_storage_values() {
 #[test]
 fn a_broken_run_shows_its_figures_nowhere() {
     use calamine::{Reader, Xlsx, open_workbook};
-    use poolside::model::results::{Results, Verdict};
+    use poolside::model::quality::Verdict;
+    use poolside::run::results::Results;
     let root = common::scratch("ui-broken");
     let session = root.join("2026-01-01_s");
     let (dir, _) = run_with_video(&session);
     // The real solver on kinematics with one absurd coordinate: the checks
     // find it (the rigid links and the body's extent) and say invalid.
     let mut input = poolside::bench::synthetic_solve_input(4);
-    input.kinematics.points[40][poolside::sim::swimmer::Landmark::ToeTip.index()][1] = 1e308;
-    let out = poolside::model::solve::solve(&input).unwrap();
+    input.kinematics.points[40][poolside::body::Landmark::ToeTip.index()][1] = 1e308;
+    let out = poolside::model::chain::solve_chain(&input).unwrap();
     assert_eq!(
         out.quality.verdict,
         Verdict::Invalid,
         "{:?}",
         out.quality.reasons
     );
-    poolside::model::solve::write_outputs(&dir, &out).unwrap();
+    poolside::solve_run::write_outputs(&dir, &out).unwrap();
     // Distinctive figures to look for (the checks behind the verdict stay
     // the solver's own).
     let mut r = Results::read(&dir).unwrap();

@@ -4,7 +4,7 @@
 pub mod camera;
 pub mod daq;
 pub mod daq_checks;
-mod serial_reader;
+pub mod serial_reader;
 pub mod shimmer;
 pub mod units;
 

@@ -171,7 +171,6 @@ impl ForceCalibration {
     }
 }
 
-
 /// Mean and population SD of raw counts (see [`mean_sd_population`]).
 fn counts_mean_sd(v: &[i32]) -> Option<(f64, f64)> {
     mean_sd_population(v.iter().map(|&x| x as f64)).map(|m| (m.mean, m.sd))

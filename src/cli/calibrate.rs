@@ -3,9 +3,9 @@
 
 use super::CalibrateArgs;
 use crate::acquisition::daq::DaqReaderConfig;
+use crate::acquisition::units::DaqUnits;
 use crate::clock::SessionClock;
 use crate::demo::Demo;
-use crate::run::calibration::DaqUnits;
 use crate::run::store::{CalibrationRef, SessionDir};
 use crate::station::controller::{CalibrationStep, RunController};
 use crate::station::recorder::Station;

@@ -2,7 +2,7 @@
 //! words (recovering a run whose recording was cut, where it may).
 
 use crate::run::store::DaqTable;
-use crate::station::controller::{OpenState, open_run_with_warnings};
+use crate::station::finish::{OpenState, open_run_with_warnings};
 use crate::text::terminal_safe;
 
 pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
@@ -87,7 +87,7 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
             fmt_opt(d.first_t_s.zip(d.last_t_s).map(|(a, b)| b - a), 3),
             fmt_opt(d.measured_rate_hz, 2)
         );
-        if let Ok(t) = DaqTable::read(&dir.join(crate::run::store::DAQ_FILE), true) {
+        if let Ok(t) = DaqTable::read(&dir.join(crate::run::layout::DAQ_FILE), true) {
             let gaps = t
                 .seq
                 .windows(2)

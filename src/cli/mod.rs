@@ -225,7 +225,7 @@ pub struct CalibrateArgs {
     pub daq: Option<PathBuf>,
     #[arg(long)]
     pub session: PathBuf,
-    #[arg(long, default_value_t = crate::run::calibration::DEFAULT_MASS_KG, value_parser = crate::cli_values::mass_kg)]
+    #[arg(long, default_value_t = crate::acquisition::units::DEFAULT_MASS_KG, value_parser = crate::cli_values::mass_kg)]
     pub mass: f64,
     /// Seconds per recording (iDAQ: 10).
     #[arg(long, default_value_t = 10.0, value_parser = crate::cli_values::calibration_s)]

@@ -103,8 +103,9 @@ pub(super) mod seeds {
     /// The Shimmer3's side of the reader's set-up and 0.1 s of streaming
     /// (the simulated sensor's physics and counts), in both wire formats.
     pub fn shimmer_device_stream(_: &Path) -> Corpus {
+        use crate::body::ImuSegment;
         use crate::protocol::shimmer::DeviceConfig;
-        use crate::sim::shimmer::{ImuSegment, ShimmerSimConfig, simulate_offline};
+        use crate::sim::shimmer::{ShimmerSimConfig, simulate_offline};
         let mut out = Vec::new();
         for (seg, big_endian) in [(ImuSegment::Shank, false), (ImuSegment::Thigh, true)] {
             let cfg = ShimmerSimConfig {
@@ -177,7 +178,8 @@ pub(super) mod seeds {
     }
 
     pub fn daq_csv(dir: &Path) -> Corpus {
-        use crate::run::store::{DAQ_HEADER, StreamWriter, daq_row};
+        use crate::run::layout::DAQ_HEADER;
+        use crate::run::store::{StreamWriter, daq_row};
         let mut out = Vec::new();
         for n_analog in [8u8, 0] {
             let p = dir.join(format!("daq-{n_analog}.csv"));
@@ -214,7 +216,7 @@ pub(super) mod seeds {
     }
 
     pub fn video_frames_csv(dir: &Path) -> Corpus {
-        use crate::recorder::VIDEO_FRAMES_HEADER;
+        use crate::run::layout::VIDEO_FRAMES_HEADER;
         use crate::run::store::StreamWriter;
         let p = dir.join("video_frames.csv");
         let mut w = StreamWriter::create(&p, VIDEO_FRAMES_HEADER).map_err(err)?;
@@ -229,7 +231,7 @@ pub(super) mod seeds {
     }
 
     pub fn imu_angles_csv(_: &Path) -> Corpus {
-        use crate::analysis::imu_angles::ImuAngles;
+        use crate::model::imu_angles::ImuAngles;
         let n = 16;
         let t: Vec<f64> = (0..n).map(|k| 10.0 + k as f64 * 0.005).collect();
         let f =
@@ -251,12 +253,13 @@ pub(super) mod seeds {
     }
 
     pub fn imu_json(dir: &Path) -> Corpus {
-        use crate::acquisition::shimmer::{ImuOutage, ImuReaderStats};
+        use crate::acquisition::serial_reader::Outage as ImuOutage;
+        use crate::acquisition::shimmer::ImuReaderStats;
+        use crate::body::ImuSegment;
         use crate::clock::ClockFit;
         use crate::run::imu::{
             IMU_SCHEMA, IMU_VERSION, ImuAnglesInfo, ImuSensorSummary, ImuSummary,
         };
-        use crate::sim::shimmer::ImuSegment;
         let mut fit = ClockFit::new();
         for k in 0..50 {
             let d = 100.0 + k as f64 / 512.0;
@@ -398,14 +401,14 @@ pub(super) mod seeds {
             ..Default::default()
         };
         m.save(dir).map_err(err)?;
-        let full = read(&dir.join(crate::run::store::RUN_FILE))?;
+        let full = read(&dir.join(crate::run::layout::RUN_FILE))?;
         RunMeta::default().save(dir).map_err(err)?;
-        let empty = read(&dir.join(crate::run::store::RUN_FILE))?;
+        let empty = read(&dir.join(crate::run::layout::RUN_FILE))?;
         Ok(vec![full, empty])
     }
 
     pub fn calibration_json(dir: &Path) -> Corpus {
-        use crate::run::calibration::{ForceCalibration, Verification};
+        use crate::acquisition::units::{ForceCalibration, Verification};
         let p = dir.join("calib_a.json");
         ForceCalibration::nominal().save(&p).map_err(err)?;
         let mut c = ForceCalibration::nominal();
@@ -424,7 +427,8 @@ pub(super) mod seeds {
     }
 
     pub fn results_json(dir: &Path) -> Corpus {
-        use crate::model::results::{Check, KickRow, Quality, Results, SegmentRow, Verdict};
+        use crate::model::quality::{Check, Quality, Verdict};
+        use crate::run::results::{KickRow, Results, SegmentRow};
         let checks = vec![
             Check::new(
                 "kick_count",
@@ -503,7 +507,7 @@ pub(super) mod seeds {
             .collect(),
             ..Default::default()
         };
-        let p = dir.join(crate::model::results::RESULTS_FILE);
+        let p = dir.join(crate::run::results::RESULTS_FILE);
         crate::run::files::write_atomic(&p, r.to_json_pretty().as_bytes()).map_err(err)?;
         Ok(vec![read(&p)?])
     }

@@ -480,7 +480,8 @@ pub(super) mod run {
     }
 
     pub fn daq_csv(dir: &Path, input: &[u8]) -> Outcome {
-        use crate::run::store::{DAQ_FILE, DaqTable};
+        use crate::run::layout::DAQ_FILE;
+        use crate::run::store::DaqTable;
         let p = as_file(dir, DAQ_FILE, input);
         match DaqTable::read(&p, fnv1a(input) & 1 == 1) {
             Ok(t) => {
@@ -495,7 +496,8 @@ pub(super) mod run {
     }
 
     pub fn signals_csv(dir: &Path, input: &[u8]) -> Outcome {
-        use crate::run::store::{SIGNALS_FILE, Signals};
+        use crate::run::layout::SIGNALS_FILE;
+        use crate::run::store::Signals;
         let p = as_file(dir, SIGNALS_FILE, input);
         match Signals::read(&p) {
             Ok(s) => {
@@ -510,7 +512,7 @@ pub(super) mod run {
     }
 
     pub fn video_frames_csv(dir: &Path, input: &[u8]) -> Outcome {
-        let p = as_file(dir, crate::recorder::VIDEO_FRAMES_FILE, input);
+        let p = as_file(dir, crate::run::layout::VIDEO_FRAMES_FILE, input);
         match crate::run::store::read_video_frames(&p, fnv1a(input) & 1 == 1) {
             Ok(f) => {
                 black_box(f.len());
@@ -536,7 +538,8 @@ pub(super) mod run {
     }
 
     pub fn run_json(dir: &Path, input: &[u8]) -> Outcome {
-        use crate::run::store::{RUN_FILE, RunMeta};
+        use crate::run::layout::RUN_FILE;
+        use crate::run::store::RunMeta;
         as_file(dir, RUN_FILE, input);
         match RunMeta::load(dir) {
             Ok(m) => {
@@ -551,7 +554,7 @@ pub(super) mod run {
     }
 
     pub fn calibration_json(dir: &Path, input: &[u8]) -> Outcome {
-        use crate::run::calibration::ForceCalibration;
+        use crate::acquisition::units::ForceCalibration;
         let p = as_file(dir, "calib_fuzz.json", input);
         match ForceCalibration::load(&p) {
             Ok(c) => {
@@ -568,7 +571,7 @@ pub(super) mod run {
     }
 
     pub fn results_json(dir: &Path, input: &[u8]) -> Outcome {
-        use crate::model::results::{RESULTS_FILE, Results};
+        use crate::run::results::{RESULTS_FILE, Results};
         as_file(dir, RESULTS_FILE, input);
         match Results::read(dir) {
             Ok(r) => {
@@ -590,7 +593,7 @@ pub(super) mod run {
 
     pub fn avi(dir: &Path, input: &[u8]) -> Outcome {
         use crate::video::avi::AviReader;
-        let p = as_file(dir, crate::recorder::VIDEO_FILE, input);
+        let p = as_file(dir, crate::run::layout::VIDEO_FILE, input);
         match AviReader::open(&p) {
             Ok(mut r) => {
                 let n = r.frame_count().min(64);

@@ -4,8 +4,9 @@
 //! the pixel-to-metre scale from the athlete's height (the toe-tip-to-shoulder
 //! parametric length). The UI draws and clicks; this holds the truth.
 
-use super::kinematics::{KinematicsError, LOW_CONFIDENCE, N_POINTS, PointSeries, Units, median};
+use crate::analysis::stats::median;
 use crate::body::Landmark;
+use crate::body::points::{KinematicsError, LOW_CONFIDENCE, N_POINTS, PointSeries, Units};
 
 /// One change, for undo.
 #[derive(Debug, Clone, PartialEq)]

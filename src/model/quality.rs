@@ -4,8 +4,8 @@
 //! muscle figures; the others decide everything.
 
 use super::chain::SolveOutput;
-use super::kinematics::{BRIDGED_CONFIDENCE, LOW_CONFIDENCE};
 use crate::body::Landmark;
+use crate::body::points::{BRIDGED_CONFIDENCE, LOW_CONFIDENCE};
 use serde::{Deserialize, Serialize};
 
 /// How far a result can be trusted. Ordered: a worse verdict compares greater.

@@ -7,7 +7,7 @@ pub use super::chain::{
 // moved: issue 14 re-export
 pub use super::chain::solve_chain as solve;
 // moved: issue 14 re-export
-pub use super::results::{RESULTS_FILE, RESULTS_SCHEMA, RESULTS_VERSION, Results};
+pub use crate::run::results::{RESULTS_FILE, RESULTS_SCHEMA, RESULTS_VERSION, Results};
 // moved: issue 14 re-export
 pub use crate::solve_run::{
     MUSCLES_FILE, PROBLEMS_FILE, RunOverrides, input_from_run, input_from_run_with,

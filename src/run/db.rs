@@ -2,8 +2,10 @@
 //! figures (iDAQ kept a spreadsheet of every run). The run folders are the
 //! truth; the database can always be rebuilt from them.
 
-use super::store::{RUN_FILE, RunMeta, RunStatus, run_order_key};
-use crate::run::results::{Results, Verdict};
+use crate::model::quality::Verdict;
+use crate::run::layout::RUN_FILE;
+use crate::run::results::Results;
+use crate::run::store::{RunMeta, RunStatus, run_order_key};
 use rusqlite::{Connection, ErrorCode, params};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -625,7 +627,7 @@ mod tests {
         assert_eq!(rows[0].mean_velocity_m_s, Some(1.9));
         let v = Results {
             mean_thrust_n: Some(99.1),
-            quality: crate::run::results::Quality::from_checks(Vec::new()),
+            quality: crate::model::quality::Quality::from_checks(Vec::new()),
             ..Default::default()
         };
         let r = ResultRow::from_results("2026-12-14_x", "r1", "", &d.join("r1"), &v);
@@ -850,7 +852,7 @@ mod tests {
         std::fs::write(broken.join(RUN_FILE), "{ not json").unwrap();
         let solved = Results {
             mean_thrust_n: Some(42.0),
-            quality: crate::run::results::Quality::from_checks(Vec::new()),
+            quality: crate::model::quality::Quality::from_checks(Vec::new()),
             ..Default::default()
         };
         std::fs::write(

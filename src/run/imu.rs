@@ -7,12 +7,12 @@
 
 use super::files::{StoreError, write_atomic, write_json_atomic};
 use crate::acquisition::shimmer::ImuReaderStats;
-use crate::analysis::imu_angles::{
-    PostureCalibration, SensorSeries, StillnessSettings, angles_from_sensors,
-};
 use crate::analysis::orientation::{FilterSettings, Vec3};
 use crate::body::ImuSegment;
 use crate::clock::ClockFitReport;
+use crate::model::imu_angles::{
+    PostureCalibration, SensorSeries, StillnessSettings, angles_from_sensors,
+};
 use crate::protocol::shimmer::KinematicSample;
 use serde::{Deserialize, Serialize};
 use std::path::Path;

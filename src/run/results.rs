@@ -525,7 +525,7 @@ impl Results {
     /// The record of a solve (keys as in `design.md`, SI units in the
     /// names), with its quality checks.
     pub fn from_solve(solved: &SolveOutput) -> Self {
-        use crate::model::results::{KickRow, SegmentRow};
+        use crate::run::results::{KickRow, SegmentRow};
         let r = &solved.lighthill;
         let fin = |x: f64| x.is_finite().then_some(x);
         let kicks: Vec<KickRow> = solved
@@ -571,7 +571,7 @@ impl Results {
             (n > 0).then(|| (s / n as f64).sqrt())
         };
         let mut out = Results {
-            valid: solved.quality.verdict == crate::model::results::Verdict::Valid,
+            valid: solved.quality.verdict == crate::model::quality::Verdict::Valid,
             quality: solved.quality.clone(),
             notes: solved.notes.clone(),
             kinematics_source: solved.source.clone(),

@@ -6,12 +6,12 @@
 
 use super::daq::LedLine;
 use super::render::{self, RenderSettings};
-use super::rng::Rng;
 use super::swimmer::{SwimmerParams, VirtualSwimmer};
 use crate::acquisition::camera::{
     CameraEvent, CameraFrame, CameraInfo, CameraReader, CameraStats, FrameSource, send,
 };
 use crate::clock::SessionClock;
+use crate::rng::Rng;
 use crate::video::image::RgbImage;
 use crossbeam_channel::Sender;
 use serde::{Deserialize, Serialize};

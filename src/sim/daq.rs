@@ -5,10 +5,10 @@
 
 use super::faults::{Cable, corrupt_bytes, write_queued};
 use super::pty::SimPort;
-use super::rng::Rng;
 use super::swimmer::{SwimmerParams, VirtualSwimmer};
 use crate::protocol::daq::{ENCODER_COUNTS_PER_REV, FrameDecoder, MAX_ANALOG, MAX_FRAME};
 use crate::protocol::daq_device::{DeviceCore, Inputs};
+use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::io::Read;

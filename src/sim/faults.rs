@@ -5,7 +5,7 @@
 //! simulator.
 
 use super::pty::SimPort;
-use super::rng::Rng;
+use crate::rng::Rng;
 use std::io::Write;
 use std::path::PathBuf;
 

@@ -3,9 +3,9 @@
 //! tiles, the swimmer in an orange suit with black markers at the joint
 //! centres (thesis fig. 6.1), and the sync LED in view.
 
-use super::rng::Rng;
 use super::swimmer::VirtualSwimmer;
 use crate::body::{Landmark, Pose};
+use crate::rng::Rng;
 use crate::video::image::RgbImage;
 use serde::{Deserialize, Serialize};
 

@@ -25,17 +25,18 @@
 
 use super::faults::{Cable, corrupt_bytes, write_queued};
 use super::pty::SimPort;
-use super::rng::Rng;
-use super::swimmer::{JointAngles, Segment, SwimmerParams, VirtualSwimmer, segment_angles};
 use crate::analysis::orientation::{
     Mat3, Quat, STANDARD_GRAVITY, Vec3, heading_rotation, mat_mul, mat_t_vec, mat_vec,
     sagittal_rotation,
 };
+use crate::body::{JointAngles, Segment, segment_angles};
 use crate::protocol::shimmer::{
     AccelWrRange, ActiveCalibration, Calibration, ChannelId, DeviceCalibration, DeviceConfig,
     DeviceDecoder, GyroRange, HostCommand, MagGain, SensorRanges, TICKS_PER_SECOND,
     TIMESTAMP_MODULUS, WireFormat, sensor_bits,
 };
+use crate::rng::Rng;
+use crate::sim::swimmer::{SwimmerParams, VirtualSwimmer};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 

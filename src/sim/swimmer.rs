@@ -14,7 +14,7 @@
 //!   flexion are positive; pelvic pitch is positive for anterior tilt.
 //!   Arms overhead are shoulder flexion ≈ 180°.
 
-use super::rng::Rng;
+use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 

@@ -1,8 +1,8 @@
 //! The digitiser's points on disk (`digitised.csv` in a run folder): the
 //! model parses and prints the text, this reads and writes the file.
 
+use crate::body::points::KinematicsError;
 use crate::model::digitise::Digitisation;
-use crate::model::kinematics::KinematicsError;
 use std::path::Path;
 
 fn io_error(path: &Path, e: impl std::fmt::Display) -> KinematicsError {

@@ -64,12 +64,12 @@ pub fn input_from_run_with(
         return Err(err(format!("the run's video failed: {f}")));
     }
     let frames_file = if video.frames_file.is_empty() {
-        crate::recorder::VIDEO_FRAMES_FILE.to_string()
+        crate::run::layout::VIDEO_FRAMES_FILE.to_string()
     } else {
         video.frames_file.clone()
     };
     let video_file = if video.file.is_empty() {
-        crate::recorder::VIDEO_FILE.to_string()
+        crate::run::layout::VIDEO_FILE.to_string()
     } else {
         video.file.clone()
     };
@@ -82,7 +82,7 @@ pub fn input_from_run_with(
         )));
     }
     let frame_rows = list.rows;
-    let signals = Signals::read(&dir.join(crate::run::store::SIGNALS_FILE))
+    let signals = Signals::read(&dir.join(crate::run::layout::SIGNALS_FILE))
         .map_err(|e| err(e.to_string()))?;
     if signals.t_s.len() < 2 {
         return Err(err("signals.csv has no velocity samples".into()));

@@ -2,12 +2,13 @@
 //! folders, from Acquire Zero to Reset, and the calibration procedure.
 //! Finishing and recovering a run folder is [`super::finish`].
 
+use crate::acquisition::units::{DaqUnits, ForceCalibration};
 use crate::analysis::stats;
-use crate::run::calibration::{DaqUnits, ForceCalibration};
 use crate::run::files::StoreError;
+use crate::run::layout::LOCK_FILE;
 use crate::run::state::{RunAction, RunState};
 use crate::run::store::{
-    CalibrationRef, DaqRunInfo, LOCK_FILE, MeanWindow, RunMeta, RunStatus, SessionDir, StreamCut,
+    CalibrationRef, DaqRunInfo, MeanWindow, RunMeta, RunStatus, SessionDir, StreamCut,
 };
 use crate::station::recorder::Station;
 use std::fs::File;
@@ -192,8 +193,8 @@ impl RunController {
                 .ok()
                 .and_then(|l| l.camera.clone())
                 .map(|c| crate::run::store::VideoInfo {
-                    file: crate::station::recorder::VIDEO_FILE.into(),
-                    frames_file: crate::station::recorder::VIDEO_FRAMES_FILE.into(),
+                    file: crate::run::layout::VIDEO_FILE.into(),
+                    frames_file: crate::run::layout::VIDEO_FRAMES_FILE.into(),
                     width: c.width,
                     height: c.height,
                     fps_nominal: c.fps,
@@ -284,8 +285,8 @@ impl RunController {
         if let Some(v) = &stream.video {
             let info = v.info.clone();
             meta.video = Some(crate::run::store::VideoInfo {
-                file: crate::station::recorder::VIDEO_FILE.into(),
-                frames_file: crate::station::recorder::VIDEO_FRAMES_FILE.into(),
+                file: crate::run::layout::VIDEO_FILE.into(),
+                frames_file: crate::run::layout::VIDEO_FRAMES_FILE.into(),
                 frames: v.frames,
                 width: 0,
                 height: 0,
@@ -371,7 +372,7 @@ impl CalibrationStep {
 #[derive(Debug, Clone)]
 pub struct CalibrationOutcome {
     pub calibration: ForceCalibration,
-    pub verification: crate::run::calibration::Verification,
+    pub verification: crate::acquisition::units::Verification,
     pub saved_to: Option<PathBuf>,
 }
 
@@ -390,7 +391,7 @@ impl RunController {
         self.state
             .next(RunAction::Calibrate)
             .map_err(RunError::NotNow)?;
-        let g = crate::run::calibration::DEFAULT_G_M_S2;
+        let g = crate::acquisition::units::DEFAULT_G_M_S2;
         let block = |s: &[crate::acquisition::daq::DaqSample], k: usize| -> Vec<i32> {
             s.iter()
                 .filter(|x| x.flags == 0)
@@ -431,7 +432,7 @@ impl RunController {
             })
             .collect();
         let measured = total.iter().sum::<f64>() / total.len() as f64;
-        let verification = crate::run::calibration::Verification::check(measured, mass_kg, g);
+        let verification = crate::acquisition::units::Verification::check(measured, mass_kg, g);
         cal.verification = Some(verification);
         operator(CalibrationStep::Unload).map_err(RunError::NotNow)?;
         let mut saved_to = None;

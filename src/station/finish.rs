@@ -10,9 +10,9 @@ use crate::analysis::velocity::{DEFAULT_VELOCITY_CUTOFF_HZ, velocity_from_line};
 use crate::clock::{ClockFit, ClockFitReport};
 use crate::run::db::{DB_FILE, Database};
 use crate::run::files::StoreError;
+use crate::run::layout::{DAQ_FILE, LOCK_FILE, SIGNALS_FILE};
 use crate::run::store::{
-    DAQ_FILE, DaqTable, LOCK_FILE, MeanWindow, Recovery, RunMeta, RunStatus, RunSummary,
-    SIGNALS_FILE, SessionDir, Signals,
+    DaqTable, MeanWindow, Recovery, RunMeta, RunStatus, RunSummary, SessionDir, Signals,
 };
 use std::fs::File;
 use std::path::Path;
@@ -32,8 +32,8 @@ pub(super) fn index_in_db(session: &SessionDir, dir: &Path, meta: &RunMeta) -> O
 /// the start), one per clock segment of the plausibility checks (a device
 /// reset or a timestamp jump starts one; no fit spans a jump).
 pub fn refit_times(table: &DaqTable) -> (Vec<f64>, Vec<ClockFitReport>) {
-    let lim = crate::acquisition::daq_checks::run_limits(table, None);
-    let checks = crate::acquisition::daq_checks::check_table(table, lim);
+    let lim = crate::run::daq_flags::run_limits(table, None);
+    let checks = crate::run::daq_flags::check_table(table, lim);
     refit_segments(table, &checks.segment)
 }
 
@@ -75,7 +75,7 @@ pub fn finish_run(dir: &Path, meta: &mut RunMeta, recovering: bool) -> Result<Si
     let (t_all, fits) = refit_segments(&table, &checks.segment);
     // Derived signals from the samples the checks believe; a bridged
     // encoder jump is taken out of the line length.
-    let mpc = crate::acquisition::daq_checks::run_metres_per_count(meta.daq.as_ref());
+    let mpc = crate::run::daq_flags::run_metres_per_count(meta.daq.as_ref());
     let t: Vec<f64> = keep.iter().map(|&i| t_all[i]).collect();
     let line_m: Vec<f64> = keep
         .iter()
@@ -206,7 +206,7 @@ fn check_run(
 /// Opens the run's video (if any), fills in its figures and runs the LED
 /// check on sync against the DAQ's LED line.
 fn check_video(dir: &Path, meta: &mut RunMeta, sig: &Signals, recovering: bool) {
-    use crate::station::recorder::{VIDEO_FILE, VIDEO_FRAMES_FILE};
+    use crate::run::layout::{VIDEO_FILE, VIDEO_FRAMES_FILE};
     use crate::video::avi::AviReader;
     use crate::video::led::{LedCheckSettings, check};
     let avi_path = dir.join(VIDEO_FILE);

@@ -10,10 +10,10 @@ use crate::acquisition::AcqError;
 use crate::acquisition::shimmer::{
     ImuEvent, ImuReaderStats, ImuSample, ShimmerReader, ShimmerReaderConfig,
 };
-use crate::analysis::imu_angles::SensorSeries;
 use crate::analysis::orientation::{FilterSettings, OrientationFilter};
 use crate::body::ImuSegment;
 use crate::clock::SessionClock;
+use crate::model::imu_angles::SensorSeries;
 use crate::protocol::shimmer::{DeviceCalibration, GAUSS_TO_MICROTESLA};
 use crate::run::disk::{
     ANGLES_ROW_BYTES, IMU_RESERVE_FILE, RESERVE_BASE_BYTES, Reserve, SinkOpener, WriteAlarm,

@@ -7,13 +7,14 @@ use crate::acquisition::camera::{CameraEvent, CameraInfo, CameraReader, CameraSt
 use crate::acquisition::daq::{
     DaqControl, DaqEvent, DaqReader, DaqReaderConfig, DaqReaderStats, DaqSample,
 };
+use crate::acquisition::units::DaqUnits;
 use crate::clock::SessionClock;
-use crate::run::calibration::DaqUnits;
 use crate::run::disk::{
     AppendFailure, Reserve, SinkOpener, StreamFigures, WriteAlarm, WriteFailure,
 };
 use crate::run::files::StoreError;
-use crate::run::store::{EVENTS_HEADER, StreamWriter, daq_row};
+use crate::run::layout::EVENTS_HEADER;
+use crate::run::store::{StreamWriter, daq_row};
 use crate::video::avi::AviWriter;
 use crossbeam_channel::{Receiver, Sender, bounded, select};
 use std::collections::VecDeque;
@@ -301,12 +302,12 @@ impl Station {
     /// Starts writing the stream files of a run folder.
     pub fn begin_run(&self, run_dir: &Path) -> Result<(), StoreError> {
         let daq = StreamWriter::create_with(
-            &run_dir.join(crate::run::store::DAQ_FILE),
-            crate::run::store::DAQ_HEADER,
+            &run_dir.join(crate::run::layout::DAQ_FILE),
+            crate::run::layout::DAQ_HEADER,
             &self.opener,
         )?;
         let events = StreamWriter::create_with(
-            &run_dir.join(crate::run::store::EVENTS_FILE),
+            &run_dir.join(crate::run::layout::EVENTS_FILE),
             EVENTS_HEADER,
             &self.opener,
         )?;
@@ -985,7 +986,8 @@ impl Recorder {
 mod tests {
     use super::*;
     use crate::run::disk::FaultyDisk;
-    use crate::run::store::{DAQ_FILE, DAQ_HEADER, DaqTable, EVENTS_FILE};
+    use crate::run::layout::{DAQ_FILE, DAQ_HEADER, EVENTS_FILE};
+    use crate::run::store::DaqTable;
     use std::time::Instant;
 
     fn sample(seq: u32, t_s: f64) -> DaqSample {

@@ -4,8 +4,9 @@
 //! can refuse files that do not match each other.
 
 use crate::run::imu::{IMU_SUMMARY_FILE, ImuSummary};
-use crate::run::store::{DAQ_FILE, DaqTable, RunMeta, SIGNALS_FILE, read_frame_list};
-use crate::station::recorder::{VIDEO_FILE, VIDEO_FRAMES_FILE};
+use crate::run::layout::{DAQ_FILE, SIGNALS_FILE};
+use crate::run::layout::{VIDEO_FILE, VIDEO_FRAMES_FILE};
+use crate::run::store::{DaqTable, RunMeta, read_frame_list};
 use crate::video::avi::AviReader;
 use std::path::Path;
 

@@ -16,9 +16,9 @@ use super::rundata::{Job, RunData, load_run, poll_job};
 use super::settings::{STORAGE_KEY, Settings};
 use super::timing::FrameTimes;
 use super::walkthrough::Walkthrough;
-use crate::recorder::LiveBuffer;
 use crate::run::state::{RunAction, RunState};
 use crate::run::store::MeanWindow;
+use crate::station::recorder::LiveBuffer;
 use eframe::egui;
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -76,7 +76,7 @@ pub struct App {
     /// The status bar's messages (true: an error), newest last.
     pub messages: VecDeque<(bool, String)>,
     /// The recording IMUs' live traces.
-    pub imu_live: Option<crate::run::imu::SharedImuLive>,
+    pub imu_live: Option<crate::station::imu::SharedImuLive>,
     /// A write failed in the last run (the banner on the operator screen,
     /// until the next run starts).
     pub write_failure: Option<crate::run::disk::WriteFailure>,
@@ -115,7 +115,7 @@ struct Resources {
     /// The recorder's live buffer, once the devices are up.
     live: Option<Arc<Mutex<LiveBuffer>>>,
     /// The background solver.
-    solver: Option<crate::model::queue::SolverQueue>,
+    solver: Option<crate::solve_run::queue::SolverQueue>,
     last_run_job: Option<Job<Result<RunData, String>>>,
     mean_job: Option<Job<Result<MeanWindow, String>>>,
     ctx: egui::Context,
@@ -279,7 +279,7 @@ impl App {
     fn submit_solve(
         &mut self,
         dir: PathBuf,
-        settings: crate::model::run_solve::RunSolveSettings,
+        settings: crate::solve_run::RunSolveSettings,
         since: Instant,
     ) {
         if let Err(e) = super::solver::submit(
@@ -353,7 +353,7 @@ impl App {
     /// Stores a mean window in the run's run.json (job thread).
     pub fn save_mean_window(&mut self, dir: PathBuf, a: f64, b: f64) {
         self.res.mean_job = Some(Job::spawn("mean window", &self.res.ctx, move || {
-            crate::run::controller::set_mean_window(&dir, a, b).map_err(|e| e.to_string())
+            crate::station::finish::set_mean_window(&dir, a, b).map_err(|e| e.to_string())
         }));
     }
 
@@ -416,7 +416,7 @@ impl App {
                     }
                     if self.settings.auto_solve {
                         let since = self.stop_pressed.take().unwrap_or_else(Instant::now);
-                        let s = crate::model::run_solve::RunSolveSettings {
+                        let s = crate::solve_run::RunSolveSettings {
                             label: None,
                             ..self.settings.solve.clone()
                         };

@@ -7,7 +7,8 @@ use super::operator::LiveTrace;
 use super::rundata::RunData;
 use super::solver::ResultSeries;
 use super::traces::{THRUST_COLOR, VELOCITY_COLOR};
-use crate::model::results::{Figure, Results, Verdict};
+use crate::model::quality::Verdict;
+use crate::run::results::{Figure, Results};
 use eframe::egui;
 use egui_plot::{Line, Plot, PlotPoints, VLine};
 

@@ -5,9 +5,10 @@
 
 use super::panel::{Command, PanelCtx};
 use super::rundata::{Job, poll_job};
-use crate::model::results::{Figure, Results};
 use crate::run::db::{DB_FILE, Database};
-use crate::run::store::{RUN_FILE, RunMeta};
+use crate::run::layout::RUN_FILE;
+use crate::run::results::{Figure, Results};
+use crate::run::store::RunMeta;
 use eframe::egui;
 use std::path::{Path, PathBuf};
 

@@ -8,9 +8,9 @@
 
 use super::panel::{Command, PanelCtx};
 use super::rig::{CalReply, RigCmd};
-use crate::run::calibration::{DEFAULT_G_M_S2, ForceCalibration};
-use crate::run::controller::{CalibrationOutcome, CalibrationStep};
+use crate::acquisition::units::{DEFAULT_G_M_S2, ForceCalibration};
 use crate::run::state::RunAction;
+use crate::station::controller::{CalibrationOutcome, CalibrationStep};
 use eframe::egui;
 use std::path::PathBuf;
 use std::time::Instant;

@@ -6,8 +6,8 @@
 //! run folder (the kinematics CSV of `docs/kinematics.md`, pixels).
 
 use super::rundata::{FrameCache, RunData};
+use crate::body::Landmark;
 use crate::model::digitise::Digitisation;
-use crate::sim::swimmer::Landmark;
 use eframe::egui;
 use std::path::PathBuf;
 
@@ -237,8 +237,7 @@ pub fn show(
         }
         for (i, p) in d.series.points[st.frame].iter().enumerate() {
             if p[0].is_finite() && p[1].is_finite() {
-                let low =
-                    d.series.confidence[st.frame][i] < crate::model::kinematics::LOW_CONFIDENCE;
+                let low = d.series.confidence[st.frame][i] < crate::body::points::LOW_CONFIDENCE;
                 let c = if low {
                     egui::Color32::RED
                 } else {

@@ -3,7 +3,7 @@
 //! term over the solved kicks, side by side, so that a coach's "why" and a
 //! researcher's check are one click from the figures.
 
-use crate::model::results::Results;
+use crate::run::results::Results;
 use eframe::egui;
 
 /// Label and text of each line, in the order shown (empty without a muscle

@@ -5,8 +5,9 @@
 
 use super::browser::RunEntry;
 use super::rundata::{RunData, decimate};
-use crate::model::results::{Figure, Results, Verdict};
-use crate::run::store::SIGNALS_FILE;
+use crate::model::quality::Verdict;
+use crate::run::layout::SIGNALS_FILE;
+use crate::run::results::{Figure, Results};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -318,7 +319,7 @@ pub fn results_csv(r: &Results) -> String {
 pub fn video_clip(dir: &Path, run_id: &str, out: &Path) -> Result<PathBuf, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let to = out.join(format!("{run_id}.avi"));
-    std::fs::copy(dir.join(crate::recorder::VIDEO_FILE), &to)
+    std::fs::copy(dir.join(crate::run::layout::VIDEO_FILE), &to)
         .map_err(|e| format!("{}: {e}", to.display()))?;
     Ok(to)
 }

@@ -177,7 +177,7 @@ pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
         && let Some(run) = &fb.run
     {
         fb.results_checked = Some(Instant::now());
-        let on_disk = crate::model::run_solve::stored_results_count(&run.dir);
+        let on_disk = crate::solve_run::stored_results_count(&run.dir);
         if on_disk != fb.results.stored.len() {
             let d = run.dir.clone();
             fb.results.reload(&d, None, ui.ctx());

@@ -5,7 +5,8 @@
 use super::browser::RunEntry;
 use super::panel::PanelCtx;
 use super::rundata::{Job, poll_job};
-use crate::run::store::{SIGNALS_FILE, Signals};
+use crate::run::layout::SIGNALS_FILE;
+use crate::run::store::Signals;
 use eframe::egui;
 use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
 use std::path::PathBuf;
@@ -137,7 +138,7 @@ pub type LoadedRun = (
     PathBuf,
     String,
     Signals,
-    Option<crate::model::results::Results>,
+    Option<crate::run::results::Results>,
 );
 
 #[derive(Default)]
@@ -323,7 +324,7 @@ pub fn show(ui: &mut egui::Ui, o: &mut OverlayState, cx: &mut PanelCtx, runs: &[
                     .show(ui, |ui| {
                         ui.strong("run");
                         ui.strong("result");
-                        for f in crate::model::results::Figure::HEADLINE {
+                        for f in crate::run::results::Figure::HEADLINE {
                             ui.strong(f.label());
                         }
                         ui.end_row();
@@ -336,7 +337,7 @@ pub fn show(ui: &mut egui::Ui, o: &mut OverlayState, cx: &mut PanelCtx, runs: &[
                                         v.verdict().as_str(),
                                     )
                                     .on_hover_text(super::verdict::line(v));
-                                    for f in crate::model::results::Figure::HEADLINE {
+                                    for f in crate::run::results::Figure::HEADLINE {
                                         super::verdict::figure(ui, v, f, None);
                                     }
                                 }

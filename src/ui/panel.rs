@@ -9,8 +9,8 @@
 use super::rig::{CalReply, DeviceStatus, RigCmd};
 use super::settings::Settings;
 use super::solver::SolveTask;
-use crate::model::run_solve::RunSolveSettings;
 use crate::run::state::{RunAction, RunState};
+use crate::solve_run::RunSolveSettings;
 use std::path::PathBuf;
 use std::time::Instant;
 

@@ -4,9 +4,9 @@
 //! the UI. The UI sends [`RigCmd`]s and reads [`RigEvent`]s; live traces
 //! come straight from the station's shared [`LiveBuffer`].
 
+use crate::acquisition::units::ForceCalibration;
 use crate::demo::{DaqSimSettings, Demo, SyntheticCamera};
 use crate::rng::Rng;
-use crate::run::calibration::ForceCalibration;
 use crate::run::state::RunState;
 use crate::run::store::{CalibrationRef, RunMeta, SessionDir};
 use crate::station::config::{CameraConfig, StationConfig, build};

@@ -3,9 +3,10 @@
 //! decimation, the cursor–frame link and kick detection.
 
 use crate::analysis::stats;
-use crate::recorder::{VIDEO_FILE, VIDEO_FRAMES_FILE};
-use crate::run::controller::open_run;
-use crate::run::store::{RunMeta, SIGNALS_FILE, Signals, read_frame_list};
+use crate::run::layout::SIGNALS_FILE;
+use crate::run::layout::{VIDEO_FILE, VIDEO_FRAMES_FILE};
+use crate::run::store::{RunMeta, Signals, read_frame_list};
+use crate::station::finish::open_run;
 use crate::video::image::RgbImage;
 use crossbeam_channel::{Receiver, Sender, bounded, unbounded};
 use eframe::egui;
@@ -178,7 +179,7 @@ pub struct RunData {
     /// The offset applied (video stamps − DAQ), seconds.
     pub sync_offset_s: f64,
     pub video: Option<PathBuf>,
-    pub results: Option<crate::model::results::Results>,
+    pub results: Option<crate::run::results::Results>,
     pub kicks: Vec<Kick>,
     pub opened_note: Option<String>,
     /// Knee and hip angles from the IMUs, when the run has them.
@@ -255,8 +256,8 @@ pub fn interp(t: &[f64], y: &[f64], x: f64) -> Option<f64> {
 }
 
 /// The solver's default results, when a solve has written them.
-pub fn read_results(dir: &Path) -> Option<crate::model::results::Results> {
-    crate::model::results::Results::read(dir).ok()
+pub fn read_results(dir: &Path) -> Option<crate::run::results::Results> {
+    crate::run::results::Results::read(dir).ok()
 }
 
 /// Opens a run (recovering a cut-short one), reads its signals and frame
@@ -264,22 +265,22 @@ pub fn read_results(dir: &Path) -> Option<crate::model::results::Results> {
 pub fn load_run(dir: &Path) -> Result<RunData, String> {
     let (meta, state) = open_run(dir).map_err(|e| e.to_string())?;
     let opened_note = match state {
-        crate::run::controller::OpenState::RecoveredNow => {
+        crate::station::finish::OpenState::RecoveredNow => {
             Some("this run was cut short; it was rebuilt from its stream files".into())
         }
-        crate::run::controller::OpenState::Recovered => {
+        crate::station::finish::OpenState::Recovered => {
             Some("recovered run (the recording was cut short)".into())
         }
-        crate::run::controller::OpenState::Recording => {
+        crate::station::finish::OpenState::Recording => {
             return Err(format!("{}: still recording", dir.display()));
         }
-        crate::run::controller::OpenState::RecoveredReadOnly => {
+        crate::station::finish::OpenState::RecoveredReadOnly => {
             return Err(format!(
                 "{}: this run was cut short and its folder is read-only, so it was not recovered here (nothing was written); open a writable copy of the folder",
                 dir.display()
             ));
         }
-        crate::run::controller::OpenState::Complete => None,
+        crate::station::finish::OpenState::Complete => None,
     };
     let sig = Signals::read(&dir.join(SIGNALS_FILE)).map_err(|e| e.to_string())?;
     let clock = crate::run::frame_time::FrameClock::of_run(&meta);

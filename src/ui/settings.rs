@@ -46,7 +46,7 @@ pub struct Settings {
     /// Solve every run (kinematics → thrust → muscles) as soon as it stops.
     pub auto_solve: bool,
     /// The settings of that solve.
-    pub solve: crate::model::run_solve::RunSolveSettings,
+    pub solve: crate::solve_run::RunSolveSettings,
     /// Version of these settings as saved (0: before versions were kept;
     /// a missing field is 0, not today's version).
     #[serde(default)]
@@ -67,7 +67,7 @@ impl Default for Settings {
             tow_speed_m_s: None,
             countdown_s: 3.0,
             zero_s: 1.0,
-            calibration_mass_kg: crate::run::calibration::DEFAULT_MASS_KG,
+            calibration_mass_kg: crate::acquisition::units::DEFAULT_MASS_KG,
             calibration_record_s: 10.0,
             auto_led: true,
             live_window_s: 20.0,
@@ -104,7 +104,7 @@ impl Settings {
     /// today's default (`kick4:3`); a filter the user typed is kept.
     pub fn migrated(mut self) -> Self {
         if self.version < 1 && self.solve.filter == "kick:3" {
-            self.solve.filter = crate::model::run_solve::RunSolveSettings::default().filter;
+            self.solve.filter = crate::solve_run::RunSolveSettings::default().filter;
         }
         self.version = SETTINGS_VERSION;
         self

@@ -5,10 +5,12 @@
 
 use super::panel::{Command, PanelCtx};
 use super::rundata::{Job, poll_job};
-use crate::model::queue::{SolverEvent, SolverQueue};
+use crate::model::quality::Verdict;
 use crate::model::recruitment::Criterion;
-use crate::model::results::{Figure, Results, Verdict};
-use crate::model::run_solve::{self, RunSolveSettings, StoredResult};
+use crate::model::run_solve;
+use crate::run::results::{Figure, Results};
+use crate::solve_run::queue::{SolverEvent, SolverQueue};
+use crate::solve_run::{RunSolveSettings, StoredResult};
 use eframe::egui;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -89,7 +91,7 @@ fn csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
 pub fn load_series(dir: &Path) -> Result<ResultSeries, String> {
     let th = csv_columns(&dir.join("thrust.csv"), &["t_s", "thrust_n"])?;
     let (activity_t_s, max_activity) = match csv_columns(
-        &dir.join(crate::model::solve::MUSCLES_FILE),
+        &dir.join(crate::solve_run::MUSCLES_FILE),
         &["t_s", "max_activity"],
     ) {
         Ok(mut m) => (std::mem::take(&mut m[0]), std::mem::take(&mut m[1])),

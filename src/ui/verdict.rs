@@ -2,7 +2,8 @@
 //! verdict and its reason, figures that read "—" when invalid and carry a
 //! mark when questionable, and the table of checks behind the verdict.
 
-use crate::model::results::{Check, Figure, Results, Verdict};
+use crate::model::quality::{Check, Verdict};
+use crate::run::results::{Figure, Results};
 use eframe::egui::{self, Color32, RichText};
 
 pub const VALID_COLOR: Color32 = Color32::from_rgb(30, 140, 60);
@@ -43,7 +44,7 @@ pub fn badge(ui: &mut egui::Ui, r: &Results) -> egui::Response {
 /// questionable.
 pub fn figure_text(r: &Results, f: Figure) -> (String, Verdict, String) {
     let s = r.show(f);
-    let text = if s.text == crate::model::results::NOT_SHOWN || f.unit().is_empty() {
+    let text = if s.text == crate::run::results::NOT_SHOWN || f.unit().is_empty() {
         s.text.clone()
     } else {
         format!("{} {}", s.text, f.unit())

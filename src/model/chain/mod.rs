@@ -26,9 +26,10 @@ pub use record::summary;
 pub use stages::solve_chain;
 
 use super::body::BodyModel;
-use super::kinematics::{GapReport, JointSeries, Kick, KinematicsError, PointSeries};
 use super::lighthill::{self, LighthillError, LighthillResult, SwimSpeed};
 use crate::body::SegmentLengths;
+use crate::body::points::{GapReport, KinematicsError, PointSeries};
+use crate::model::kinematics::{JointSeries, Kick};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use thiserror::Error;

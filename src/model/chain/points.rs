@@ -5,7 +5,8 @@
 
 use super::stages::toe_kicks;
 use super::{ExcludedKick, SolveError, SolveInput, VelocityInput};
-use crate::model::kinematics::{GapReport, Kick, KinematicsError, PointSeries, Units};
+use crate::body::points::{GapReport, KinematicsError, PointSeries, Units};
+use crate::model::kinematics::Kick;
 
 /// A gap-free stretch: whole kicks in it, its frames, its filled points.
 type Stretch = (

@@ -5,10 +5,11 @@
 use super::muscles::{CHAIN, run_muscles};
 use super::points::{FilledPoints, check_input, points_in_metres};
 use super::{KickResult, Smoothing, SolveError, SolveInput, SolveOutput, VelocityInput};
+use crate::body::points::PointSeries;
 use crate::body::{Joint, Landmark, Pose};
 use crate::model::body::SEGMENTS;
 use crate::model::kinematics::{
-    AngleFilter, JointSeries, Kick, PointSeries, detect_kicks, kick_amplitude_m, kick_frequency_hz,
+    AngleFilter, JointSeries, Kick, detect_kicks, kick_amplitude_m, kick_frequency_hz,
     mean_lengths, rebuild_points, strouhal,
 };
 use crate::model::lighthill::{self, BodyMotion, Caveat, LighthillResult, LighthillSettings};

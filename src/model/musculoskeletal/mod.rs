@@ -919,7 +919,8 @@ mod tests;
 mod velocity_tests {
     use super::model::{Lengths, ModelDef};
     use super::*;
-    use crate::sim::swimmer::{Pose, SwimmerParams, Technique, VirtualSwimmer};
+    use crate::body::Pose;
+    use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
 
     /// The bodies' velocities by the recursion agree with the Jacobian of a
     /// point fixed in each body (the two ways the energy balance and the

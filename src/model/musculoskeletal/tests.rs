@@ -48,7 +48,7 @@ fn static_body_root_residual_is_net_weight() {
 /// Forward kinematics reproduces the swimmer's landmarks.
 #[test]
 fn model_pose_matches_the_landmarks() {
-    use crate::sim::swimmer::Landmark as L;
+    use crate::body::Landmark as L;
     let sw = swimmer();
     let m = scaled(&sw, &ModelDef::default_model());
     let mo = motion(&m, &sw, 0.5, 50.0);
@@ -337,7 +337,7 @@ fn swimmer_rom() -> std::collections::BTreeMap<&'static str, [f64; 2]> {
 fn reference_model(def: &ModelDef) -> Model {
     let h = def.reference_stature_m;
     def.scale(
-        &Lengths::from_swimmer(&crate::sim::swimmer::SegmentLengths::from_height(h), h),
+        &Lengths::from_swimmer(&crate::body::SegmentLengths::from_height(h), h),
         75.0,
         1.0,
     )
@@ -404,7 +404,7 @@ fn minmax_beta_matches_an_independent_simplex_on_the_t1_swimmer() {
     use crate::model::recruitment::{RecruitmentRecord, RecruitmentStatus, minmax_simplex};
     let mut input = crate::bench::synthetic_solve_input_for(3, Technique::T1);
     input.settings.keep_problems = true;
-    let out = crate::model::solve::solve(&input).unwrap();
+    let out = crate::model::chain::solve_chain(&input).unwrap();
     let m = out.muscles.expect("muscles ran");
     assert!(m.problems.len() > 200, "{}", m.problems.len());
     let mut worst: f64 = 0.0;

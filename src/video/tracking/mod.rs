@@ -185,7 +185,7 @@ impl TrackingQuality {
         frames_dropped: Option<usize>,
         reacquired: usize,
     ) -> Self {
-        let lc = crate::model::kinematics::LOW_CONFIDENCE;
+        let lc = crate::body::points::LOW_CONFIDENCE;
         let mut q = TrackingQuality {
             frames: frames.len(),
             frames_dropped,

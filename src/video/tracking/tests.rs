@@ -1,7 +1,7 @@
 use super::*;
 use crate::bench::render_exposure;
+use crate::sim::render::{RenderSettings, render, view_at};
 use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
-use crate::video::render::{RenderSettings, render, view_at};
 
 /// Sharp frames: every marker within 0.5 px and confident.
 #[test]
@@ -57,8 +57,8 @@ fn blank_frames_give_nothing_not_a_panic() {
 
 mod debug {
     use super::*;
+    use crate::sim::render::{RenderSettings, view_at};
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
-    use crate::video::render::{RenderSettings, view_at};
     #[test]
     #[ignore]
     fn dump_blobs() {
@@ -69,7 +69,7 @@ mod debug {
             ..Default::default()
         };
         let mut img = RgbImage::new(rs.width, rs.height);
-        let mut rng = crate::sim::rng::Rng::new(3);
+        let mut rng = crate::rng::Rng::new(3);
         let mut sc = Default::default();
         let mut dets = Vec::new();
         let mut truths = Vec::new();
@@ -117,8 +117,8 @@ mod debug {
 }
 mod motion_dump {
     use super::*;
+    use crate::sim::render::{RenderSettings, view_at};
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
-    use crate::video::render::{RenderSettings, view_at};
     /// Figures only: image speeds and spacing of the markers on t1
     /// (`cargo test --lib dump_marker_motion -- --ignored --nocapture`).
     #[test]
@@ -161,8 +161,8 @@ mod motion_dump {
 }
 mod fraction_dump {
     use super::*;
+    use crate::sim::render::{RenderSettings, view_at};
     use crate::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
-    use crate::video::render::{RenderSettings, view_at};
     /// Diagnostic only: blobs and the marker/suit fractions (percent) around
     /// one landmark of the blurred t1 film (`DUMP_SEED`, `DUMP_FROM`,
     /// `DUMP_TO`, `DUMP_LANDMARK` as an index into `Landmark::ALL`).
@@ -182,7 +182,7 @@ mod fraction_dump {
             noise_sd: 2.0,
             ..Default::default()
         };
-        let mut rng = crate::sim::rng::Rng::new(seed ^ 0xF11);
+        let mut rng = crate::rng::Rng::new(seed ^ 0xF11);
         let mut img = RgbImage::new(rs.width, rs.height);
         let mut sc = Default::default();
         let env = |k: &str, d: usize| {
