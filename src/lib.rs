@@ -24,7 +24,6 @@ pub mod demo;
 pub mod fuzz;
 pub mod model;
 pub mod protocol;
-pub mod recorder;
 pub mod rng;
 pub mod run;
 pub mod sim;

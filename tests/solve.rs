@@ -10,6 +10,7 @@ use poolside::body::Landmark;
 use poolside::body::points::{N_POINTS, PointSeries, Units};
 use poolside::model::chain::{VelocityInput, solve_chain};
 use poolside::model::quality::Verdict;
+use poolside::run::results::Results;
 use std::f64::consts::PI;
 
 /// Joint positions along a 1 m body (toe tip = 0).
@@ -328,7 +329,7 @@ fn degenerate_input_is_a_message_or_an_invalid_result() {
         "{:?}",
         out.notes
     );
-    assert!(out.results().strouhal.is_none());
+    assert!(Results::from_solve(&out).strouhal.is_none());
 
     // Too few frames, NaN speed, absurd height: messages.
     let mut input = synthetic_solve_input(4);

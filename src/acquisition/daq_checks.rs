@@ -517,9 +517,6 @@ pub fn check_stream(
 }
 
 // The checks over a recorded run's tables are the run side's.
-pub use crate::run::daq_flags::{
-    DAQ_FLAGS_FILE, DAQ_FLAGS_HEADER, check_table, flags_csv, run_limits, run_metres_per_count,
-}; // moved: issue 14 re-export
 
 #[cfg(test)]
 mod tests {

@@ -120,7 +120,6 @@ impl ImuDeviceInfo {
 }
 
 /// The IMU's outages are the DAQ's: one type, the same serialised fields.
-pub use super::serial_reader::Outage as ImuOutage; // moved: issue 14 re-export
 
 /// Counts kept by one reader; saved with the run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

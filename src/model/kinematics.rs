@@ -20,12 +20,8 @@ use crate::body::{
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-// moved: issue 14 re-export
-pub use crate::analysis::stats::median;
-pub use crate::body::points::{
-    BRIDGED_CONFIDENCE, GapReport, KinematicsError, LOW_CONFIDENCE, N_POINTS, PointSeries,
-    REQUIRED, Units,
-};
+use crate::analysis::stats::median;
+use crate::body::points::{KinematicsError, N_POINTS, PointSeries, Units};
 use crate::body::points::{dist, finite2};
 
 /// Anatomical segment angle (CCW from anterior, radians) of the vector
@@ -463,7 +459,7 @@ pub fn strouhal(amplitude_m: f64, frequency_hz: f64, speed_m_s: f64) -> Option<f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::body::points::nan2;
+    use crate::body::points::{BRIDGED_CONFIDENCE, REQUIRED, nan2};
 
     /// A 15-frame gap (0.3 s, most of a 2.75 Hz kick) in every point of the
     /// virtual swimmer's t1 swim, filmed at 50 fps with the camera following

@@ -3,11 +3,7 @@
 //! `acquisition::units`'s (the DAQ reader converts with them).
 
 use super::files::{StoreError, read_json, write_json_atomic};
-pub use crate::acquisition::units::{
-    ACCEPT_FRACTION, BlockCalibration, CALIBRATION_SCHEMA, CALIBRATION_VERSION, DEFAULT_G_M_S2,
-    DEFAULT_MASS_KG, DEFAULT_REEL_CIRCUMFERENCE_M, DaqUnits, ForceCalibration,
-    NOMINAL_GAIN_COUNTS_PER_N, Verification,
-}; // moved: issue 14 re-export
+use crate::acquisition::units::{CALIBRATION_SCHEMA, CALIBRATION_VERSION, ForceCalibration};
 use std::path::{Path, PathBuf};
 
 impl ForceCalibration {

@@ -472,8 +472,8 @@ pub fn holds_data(dir: &Path) -> bool {
         let _ = f.take(64 * 1024).read_to_end(&mut head);
         head.iter().filter(|&&b| b == b'\n').count() >= 2
     };
-    if has_row(&dir.join(super::store::DAQ_FILE))
-        || has_row(&dir.join(super::store::VIDEO_FRAMES_FILE))
+    if has_row(&dir.join(super::layout::DAQ_FILE))
+        || has_row(&dir.join(super::layout::VIDEO_FRAMES_FILE))
     {
         return true;
     }

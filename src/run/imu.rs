@@ -17,8 +17,6 @@ use crate::protocol::shimmer::KinematicSample;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-// moved: issue 14 re-export
-pub use crate::station::imu::*;
 pub const IMU_SCHEMA: &str = "poolside.imu";
 pub const IMU_VERSION: u32 = 1;
 pub const IMU_SUMMARY_FILE: &str = "imu.json";

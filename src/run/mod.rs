@@ -2,7 +2,6 @@
 //! the typed results record.
 
 pub mod calibration;
-pub mod controller;
 pub mod daq_flags;
 pub mod db;
 pub mod disk;

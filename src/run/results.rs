@@ -9,11 +9,9 @@
 //! checks are the model's (`model::quality`); which checks decide which
 //! figure is this record's ([`Quality::verdict_of`]).
 
+use crate::model::chain::ExcludedKick;
 use crate::model::chain::SolveOutput;
-// moved: issue 14 re-export (the verdict vocabulary is the model's)
-pub use crate::model::chain::ExcludedKick;
-// moved: issue 14 re-export
-pub use crate::model::quality::{Check, Quality, Verdict};
+use crate::model::quality::{Quality, Verdict};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
@@ -684,17 +682,10 @@ impl Results {
     }
 }
 
-impl SolveOutput {
-    /// Old name of [`Results::from_solve`].
-    // moved: issue 14 re-export
-    pub fn results(&self) -> Results {
-        Results::from_solve(self)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::quality::Check;
 
     fn check(x: Option<f64>) -> Check {
         Check::new(

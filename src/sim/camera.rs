@@ -151,8 +151,7 @@ impl FrameSource for SyntheticCamera {
     }
 }
 
-// moved: issue 14 re-export (the old constructor; the new form is
-// `CameraReader::start(SyntheticCamera { .. }, clock, events)`).
+/// The synthetic camera started as a [`FrameSource`] of the capture thread.
 impl CameraReader {
     pub fn synthetic(
         cfg: SyntheticCameraConfig,

@@ -6,6 +6,5 @@ pub mod faults;
 pub mod forward;
 pub mod pty;
 pub mod render;
-pub mod rng;
 pub mod shimmer;
 pub mod swimmer;

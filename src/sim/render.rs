@@ -65,8 +65,7 @@ const LED_ON: [f32; 3] = [255.0, 250.0, 230.0];
 /// Marker radius on the suit, metres.
 pub const MARKER_RADIUS_M: f64 = 0.022;
 
-// moved: issue 14 re-export
-pub use crate::body::MARKED;
+use crate::body::MARKED;
 
 /// Where the camera looks: pool coordinates of the frame centre.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -40,8 +40,7 @@ use crate::sim::swimmer::{SwimmerParams, VirtualSwimmer};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-// moved: issue 14 re-export
-pub use crate::body::ImuSegment;
+use crate::body::ImuSegment;
 use std::io::{Read, Write};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -18,10 +18,9 @@ use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-// moved: issue 14 re-export
-pub use crate::body::{
-    Joint, JointAngles, Landmark, Pose, Segment, SegmentAngles, SegmentLengths,
-    joint_angles_from_segments, landmarks_anatomical, segment_angles,
+use crate::body::{
+    Joint, JointAngles, Landmark, Pose, SegmentAngles, SegmentLengths, landmarks_anatomical,
+    segment_angles,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -510,6 +509,7 @@ impl VirtualSwimmer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::body::joint_angles_from_segments;
 
     #[test]
     fn presets_hit_their_targets() {

@@ -21,10 +21,9 @@ use crate::model::chain::{
     Smoothing, SolveError, SolveOutput, SolveSettings, solve_chain, summary,
 };
 use crate::model::recruitment::{Criterion, RecruitmentSettings};
-use crate::run::results::{LABELLED_DIR, RESULTS_FILE, Results};
-// moved: issue 14 re-export
 use crate::run::db::{DB_FILE, Database, ResultRow};
-pub use crate::run::results::results_dir;
+use crate::run::results::results_dir;
+use crate::run::results::{LABELLED_DIR, RESULTS_FILE, Results};
 use queue::{Job, JobContext, JobOutcome};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;

@@ -15,12 +15,7 @@ use std::fs::File;
 use std::path::PathBuf;
 use thiserror::Error;
 
-use super::finish::index_in_db;
-// moved: issue 14 re-export (finishing and recovery are station::finish)
-pub use super::finish::{
-    OpenState, finish_run, open_run, open_run_with_warnings, refit_segments, refit_times,
-    set_mean_window,
-};
+use super::finish::{finish_run, index_in_db, set_mean_window};
 
 #[derive(Debug, Error)]
 pub enum RunError {

@@ -181,7 +181,7 @@ fn check_run(
     meta: &mut RunMeta,
     table: &DaqTable,
 ) -> Result<(crate::acquisition::daq_checks::StreamChecks, Vec<usize>), RunError> {
-    use crate::acquisition::daq_checks as dc;
+    use crate::run::daq_flags as dc;
     let lim = dc::run_limits(table, meta.daq.as_ref());
     let checks = dc::check_table(table, lim);
     let keep: Vec<usize> = (0..table.len()).filter(|&i| checks.flags[i] == 0).collect();

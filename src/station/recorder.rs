@@ -105,8 +105,7 @@ pub struct VideoStream {
 
 /// Frames waiting for the recorder: two seconds at 50 fps.
 const CAMERA_QUEUE: usize = 100;
-// moved: issue 14 re-export (the run folder's layout is run::store's)
-pub use crate::run::layout::{VIDEO_FILE, VIDEO_FRAMES_FILE, VIDEO_FRAMES_HEADER};
+use crate::run::layout::{VIDEO_FILE, VIDEO_FRAMES_FILE, VIDEO_FRAMES_HEADER};
 
 enum RecCmd {
     Begin {

@@ -7,10 +7,11 @@ use super::panel::{Command, PanelCtx};
 use super::rundata::{Job, poll_job};
 use crate::model::quality::Verdict;
 use crate::model::recruitment::Criterion;
-use crate::model::run_solve;
+use crate::run::results::results_dir;
 use crate::run::results::{Figure, Results};
 use crate::solve_run::queue::{SolverEvent, SolverQueue};
 use crate::solve_run::{RunSolveSettings, StoredResult};
+use crate::solve_run::{queue_job, stored_results};
 use eframe::egui;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -157,7 +158,7 @@ impl RunResults {
         self.run_dir = Some(dir.to_path_buf());
         let d = dir.to_path_buf();
         self.loading = Some(Job::spawn("read results", ctx, move || {
-            let stored = run_solve::stored_results(&d);
+            let stored = stored_results(&d);
             let pick = stored.iter().position(|s| s.label == keep).unwrap_or(0);
             let series = stored
                 .get(pick)
@@ -209,7 +210,7 @@ pub fn new_queue(ctx: &egui::Context) -> SolverQueue {
     SolverQueue::with_waker(
         1,
         16,
-        Arc::new(run_solve::queue_job),
+        Arc::new(queue_job),
         Some(Arc::new(move || c.request_repaint())),
     )
 }
@@ -477,7 +478,7 @@ pub fn results_panel(ui: &mut egui::Ui, res: &mut RunResults, dir: &Path, cx: &m
             .body_returned
             .flatten();
         let label = res.form_label.trim().to_string();
-        let label_ok = run_solve::results_dir(dir, Some(&label));
+        let label_ok = results_dir(dir, Some(&label));
         if let Err(e) = &label_ok
             && !label.is_empty()
         {

@@ -5,7 +5,6 @@ pub mod avi;
 pub mod image;
 pub mod led;
 pub mod live;
-pub use crate::sim::render; // moved: issue 14 re-export
 pub mod tracking;
 
 use image::RgbImage;

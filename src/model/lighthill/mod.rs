@@ -38,8 +38,6 @@ mod motion;
 mod tests;
 
 pub use forces::elongated_body_forces;
-// moved: issue 14 re-export (old name)
-pub use forces::elongated_body_forces as solve;
 
 /// Fresh water at pool temperature, kg/m³.
 pub const WATER_DENSITY_KG_M3: f64 = 1000.0;

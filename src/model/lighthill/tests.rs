@@ -1,3 +1,4 @@
+use super::elongated_body_forces as solve;
 use super::forces::{endpoint_derivative_weights, mean_uniform};
 use super::*;
 

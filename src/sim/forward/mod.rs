@@ -545,7 +545,7 @@ pub fn poses_at(fs: &ForwardSwimmer, t_s: &[f64]) -> Vec<Pose> {
 
 /// The swimmer convention's joint angles from a pose (a check on the pose).
 pub fn pose_joint_angles(p: &Pose) -> JointAngles {
-    use super::swimmer::SegmentAngles;
+    use crate::body::SegmentAngles;
     let dir = |a: Landmark, b: Landmark| {
         let (pa, pb) = (p.get(a), p.get(b));
         (pb[1] - pa[1]).atan2(pb[0] - pa[0]) + FRAC_PI_2

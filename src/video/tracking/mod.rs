@@ -38,8 +38,7 @@ mod tests;
 pub use detection::{Blob, Detection, Fractions, detect, detect_with_fractions};
 use sequence::track_inner;
 
-// moved: issue 14 re-export
-pub use crate::body::MARKED;
+use crate::body::MARKED;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
