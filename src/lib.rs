@@ -21,6 +21,7 @@ pub mod cli_solve;
 pub mod cli_values;
 pub mod clock;
 pub mod demo;
+pub mod files;
 pub mod fuzz;
 pub mod model;
 pub mod protocol;

@@ -393,9 +393,9 @@ fn solver_recovers_the_truth_from_true_points() {
 /// input a recording gives, in pixels, scaled from the athlete's height.
 fn filmed_input(sw: &VirtualSwimmer, t0: f64, frames: usize, smoothing: Smoothing) -> SolveInput {
     use poolside::bench::render_exposure;
+    use poolside::protocol::image::RgbImage;
     use poolside::rng::Rng;
     use poolside::sim::render::RenderSettings;
-    use poolside::video::image::RgbImage;
     use poolside::video::tracking::{TrackerSettings, detect, track_with_times};
     let fps = 50.0;
     let rs = RenderSettings {

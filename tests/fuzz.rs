@@ -160,7 +160,7 @@ fn an_avi_claiming_gigabytes_does_not_get_them() {
     let dir = scratch("avi");
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("v.avi");
-    let jpeg = poolside::video::image::RgbImage::new(16, 16)
+    let jpeg = poolside::protocol::image::RgbImage::new(16, 16)
         .encode_jpeg(60)
         .unwrap();
     let mut w = AviWriter::create(&p, 16, 16, 25, 1).unwrap();

@@ -14,10 +14,10 @@ use poolside::body::points::LOW_CONFIDENCE;
 use poolside::model::body::BodyModel;
 use poolside::model::chain::{SolveInput, SolveSettings, VelocityInput, solve_chain};
 use poolside::model::kinematics::JointSeries;
+use poolside::protocol::image::RgbImage;
 use poolside::rng::Rng;
 use poolside::sim::render::{RenderSettings, view_at};
 use poolside::sim::swimmer::{SwimmerParams, Technique, VirtualSwimmer};
-use poolside::video::image::RgbImage;
 use poolside::video::tracking::{TrackerSettings, detect, track, track_with_times};
 
 const FPS: f64 = 50.0;

@@ -354,8 +354,8 @@ fn overlay_of_three_runs_names_the_first_to_15_m() {
 /// A run with a short video whose frames carry their index in brightness,
 /// stamped irregularly, and an LED offset of +30 ms in run.json.
 fn run_with_video(session: &Path) -> (PathBuf, Vec<f64>) {
+    use poolside::protocol::image::RgbImage;
     use poolside::video::avi::AviWriter;
-    use poolside::video::image::RgbImage;
     let dir = synthetic_run(session, "R-video", 1.8, 1.0);
     let mut w = AviWriter::create(&dir.join("video.avi"), 64, 48, 50, 1).unwrap();
     let mut csv = String::from("frame,camera_index,t_s\n");

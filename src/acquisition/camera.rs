@@ -6,7 +6,7 @@
 //! the rest of the run goes on.
 
 use crate::clock::SessionClock;
-use crate::video::image::RgbImage;
+use crate::protocol::image::RgbImage;
 use crossbeam_channel::{Sender, TrySendError};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;

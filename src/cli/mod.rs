@@ -9,6 +9,7 @@ use std::io::BufRead;
 use std::path::PathBuf;
 
 mod calibrate;
+mod feedback_bench;
 mod inspect;
 mod record;
 
@@ -472,7 +473,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                     blur,
                     repeats,
                 },
-        }) => crate::bench::feedback(seconds, blur, repeats),
+        }) => feedback_bench::feedback(seconds, blur, repeats),
         Some(Command::Bench {
             which:
                 BenchWhich::Validity {

@@ -304,7 +304,7 @@ pub(super) mod seeds {
             write_errors: Vec::new(),
         };
         let p = dir.join(crate::run::imu::IMU_SUMMARY_FILE);
-        crate::run::files::write_json_atomic(&p, &s).map_err(err)?;
+        crate::files::write_json_atomic(&p, &s).map_err(err)?;
         Ok(vec![read(&p)?])
     }
 
@@ -508,15 +508,15 @@ pub(super) mod seeds {
             ..Default::default()
         };
         let p = dir.join(crate::run::results::RESULTS_FILE);
-        crate::run::files::write_atomic(&p, r.to_json_pretty().as_bytes()).map_err(err)?;
+        crate::files::write_atomic(&p, r.to_json_pretty().as_bytes()).map_err(err)?;
         Ok(vec![read(&p)?])
     }
 
     /// Three 16×16 frames from the AVI writer, finished (with its index)
     /// and cut short (no index, as a crash leaves it).
     pub fn avi(dir: &Path) -> Corpus {
+        use crate::protocol::image::RgbImage;
         use crate::video::avi::AviWriter;
-        use crate::video::image::RgbImage;
         let frame = |k: usize| {
             let mut img = RgbImage::new(16, 16);
             for x in 0..16 {

@@ -2,4 +2,5 @@
 
 pub mod daq;
 pub mod daq_device;
+pub mod image;
 pub mod shimmer;

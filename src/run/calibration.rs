@@ -2,8 +2,8 @@
 //! The calibration itself and the counts→units conversion are
 //! `acquisition::units`'s (the DAQ reader converts with them).
 
-use super::files::{StoreError, read_json, write_json_atomic};
 use crate::acquisition::units::{CALIBRATION_SCHEMA, CALIBRATION_VERSION, ForceCalibration};
+use crate::files::{StoreError, read_json, write_json_atomic};
 use std::path::{Path, PathBuf};
 
 impl ForceCalibration {

@@ -5,11 +5,11 @@
 //! and the summary of a run whose recording was cut. The recorder that
 //! writes these files while recording is `station::imu`.
 
-use super::files::{StoreError, write_atomic, write_json_atomic};
 use crate::acquisition::shimmer::ImuReaderStats;
 use crate::analysis::orientation::{FilterSettings, Vec3};
 use crate::body::ImuSegment;
 use crate::clock::ClockFitReport;
+use crate::files::{StoreError, write_atomic, write_json_atomic};
 use crate::model::imu_angles::{
     PostureCalibration, SensorSeries, StillnessSettings, angles_from_sensors,
 };
@@ -104,7 +104,7 @@ pub struct ImuSummary {
 
 impl ImuSummary {
     pub fn load(run_dir: &Path) -> Result<Self, StoreError> {
-        super::files::read_json(
+        crate::files::read_json(
             &run_dir.join(IMU_SUMMARY_FILE),
             IMU_SCHEMA,
             IMU_VERSION,

@@ -5,7 +5,6 @@ pub mod calibration;
 pub mod daq_flags;
 pub mod db;
 pub mod disk;
-pub mod files;
 pub mod frame_time;
 pub mod imu;
 pub mod layout;

@@ -39,7 +39,7 @@ pub enum ResultsError {
     )]
     Newer { path: String, found: u32 },
     #[error(transparent)]
-    Write(#[from] crate::run::files::StoreError),
+    Write(#[from] crate::files::StoreError),
 }
 
 /// One kick's figures.
@@ -677,7 +677,7 @@ impl Results {
     /// old record or the new one); returns its path.
     pub fn write(&self, dir: &Path) -> Result<PathBuf, ResultsError> {
         let path = dir.join(RESULTS_FILE);
-        crate::run::files::write_atomic(&path, self.to_json_pretty().as_bytes())?;
+        crate::files::write_atomic(&path, self.to_json_pretty().as_bytes())?;
         Ok(path)
     }
 }

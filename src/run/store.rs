@@ -1,8 +1,8 @@
 //! Session and run folders, `run.json`, and the stream files (their
 //! names and columns are [`super::layout`]'s).
 
-use super::files::{StoreError, read_json, write_json_atomic};
 use crate::acquisition::daq::{DaqReaderStats, DaqSample};
+use crate::files::{StoreError, read_json, write_json_atomic};
 use crate::protocol::daq::MAX_ANALOG;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
@@ -894,7 +894,7 @@ impl Signals {
                 self.led[i] as u8
             );
         }
-        super::files::write_atomic(path, s.as_bytes())
+        crate::files::write_atomic(path, s.as_bytes())
     }
 
     pub fn read(path: &Path) -> Result<Self, StoreError> {

@@ -11,8 +11,8 @@ use crate::acquisition::camera::{
     CameraEvent, CameraFrame, CameraInfo, CameraReader, CameraStats, FrameSource, send,
 };
 use crate::clock::SessionClock;
+use crate::protocol::image::RgbImage;
 use crate::rng::Rng;
-use crate::video::image::RgbImage;
 use crossbeam_channel::Sender;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;

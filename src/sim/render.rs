@@ -5,8 +5,8 @@
 
 use super::swimmer::VirtualSwimmer;
 use crate::body::{Landmark, Pose};
+use crate::protocol::image::RgbImage;
 use crate::rng::Rng;
-use crate::video::image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 /// Everything about how the synthetic camera sees.

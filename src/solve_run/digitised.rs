@@ -20,5 +20,5 @@ pub fn read_digitisation(path: &Path) -> Result<Digitisation, KinematicsError> {
 
 /// Replaces the file atomically (a crash leaves the old or the new one).
 pub fn write_digitisation(path: &Path, d: &Digitisation) -> Result<(), KinematicsError> {
-    crate::run::files::write_atomic(path, d.to_csv().as_bytes()).map_err(|e| io_error(path, e))
+    crate::files::write_atomic(path, d.to_csv().as_bytes()).map_err(|e| io_error(path, e))
 }

@@ -238,7 +238,7 @@ pub fn solve_saved_run(
     let mut files = write_outputs(&out_dir, &output).map_err(SolveError::Input)?;
     let p = out_dir.join(SETTINGS_FILE);
     let json = serde_json::to_string_pretty(s).map_err(|e| SolveError::Input(e.to_string()))?;
-    crate::run::files::write_atomic(&p, json.as_bytes())
+    crate::files::write_atomic(&p, json.as_bytes())
         .map_err(|e| SolveError::Input(e.to_string()))?;
     files.push(p);
     let db_error = record_in_database(run_dir, &out_dir, s.label.as_deref(), &output).err();

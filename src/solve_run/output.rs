@@ -24,7 +24,7 @@ pub fn write_outputs(dir: &Path, out: &SolveOutput) -> Result<Vec<PathBuf>, Stri
     // is synced (measured: 0.117 → 0.101 s of writing after a 10 s run).
     let mut put = |name: &str, text: String| -> Result<(), String> {
         let p = dir.join(name);
-        crate::run::files::write_replace(&p, text.as_bytes()).map_err(|e| e.to_string())?;
+        crate::files::write_replace(&p, text.as_bytes()).map_err(|e| e.to_string())?;
         written.push(p);
         Ok(())
     };

@@ -4,7 +4,7 @@
 
 use crate::acquisition::units::{DaqUnits, ForceCalibration};
 use crate::analysis::stats;
-use crate::run::files::StoreError;
+use crate::files::StoreError;
 use crate::run::layout::LOCK_FILE;
 use crate::run::state::{RunAction, RunState};
 use crate::run::store::{

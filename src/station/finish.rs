@@ -8,8 +8,8 @@ use super::controller::RunError;
 use crate::analysis::stats;
 use crate::analysis::velocity::{DEFAULT_VELOCITY_CUTOFF_HZ, velocity_from_line};
 use crate::clock::{ClockFit, ClockFitReport};
+use crate::files::StoreError;
 use crate::run::db::{DB_FILE, Database};
-use crate::run::files::StoreError;
 use crate::run::layout::{DAQ_FILE, LOCK_FILE, SIGNALS_FILE};
 use crate::run::store::{
     DaqTable, MeanWindow, Recovery, RunMeta, RunStatus, RunSummary, SessionDir, Signals,
@@ -187,7 +187,7 @@ fn check_run(
     let keep: Vec<usize> = (0..table.len()).filter(|&i| checks.flags[i] == 0).collect();
     if let Some(what) = checks.counts.flagged_summary() {
         if checks.counts.flagged_samples > 0 {
-            crate::run::files::write_atomic(
+            crate::files::write_atomic(
                 &dir.join(dc::DAQ_FLAGS_FILE),
                 dc::flags_csv(table, &checks).as_bytes(),
             )?;

@@ -13,13 +13,13 @@ use crate::acquisition::shimmer::{
 use crate::analysis::orientation::{FilterSettings, OrientationFilter};
 use crate::body::ImuSegment;
 use crate::clock::SessionClock;
+use crate::files::{StoreError, write_json_atomic};
 use crate::model::imu_angles::SensorSeries;
 use crate::protocol::shimmer::{DeviceCalibration, GAUSS_TO_MICROTESLA};
 use crate::run::disk::{
     ANGLES_ROW_BYTES, IMU_RESERVE_FILE, RESERVE_BASE_BYTES, Reserve, SinkOpener, WriteAlarm,
     WriteFailure,
 };
-use crate::run::files::{StoreError, write_json_atomic};
 use crate::run::imu::{
     IMU_HEADER, IMU_SCHEMA, IMU_SUMMARY_FILE, IMU_VERSION, ImuOptions, ImuRunCounts,
     ImuSensorSummary, ImuSummary, imu_file_name, joint_angles, pick_accel,

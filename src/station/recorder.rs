@@ -9,10 +9,10 @@ use crate::acquisition::daq::{
 };
 use crate::acquisition::units::DaqUnits;
 use crate::clock::SessionClock;
+use crate::files::StoreError;
 use crate::run::disk::{
     AppendFailure, Reserve, SinkOpener, StreamFigures, WriteAlarm, WriteFailure,
 };
-use crate::run::files::StoreError;
 use crate::run::layout::EVENTS_HEADER;
 use crate::run::store::{StreamWriter, daq_row};
 use crate::video::avi::AviWriter;

@@ -139,7 +139,7 @@ impl FeedbackFigure {
     pub fn draw<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
-        frame: Option<&crate::video::image::RgbImage>,
+        frame: Option<&crate::protocol::image::RgbImage>,
     ) -> Result<(), String>
     where
         DB::ErrorType: 'static,
@@ -263,7 +263,7 @@ impl FeedbackFigure {
 }
 
 /// Nearest-neighbour scaling of an RGB image into a `w`×`h` RGB buffer.
-fn scale(img: &crate::video::image::RgbImage, w: usize, h: usize) -> Vec<u8> {
+fn scale(img: &crate::protocol::image::RgbImage, w: usize, h: usize) -> Vec<u8> {
     let mut out = vec![0u8; w * h * 3];
     for y in 0..h {
         let sy = (y * img.height / h.max(1)).min(img.height.saturating_sub(1));

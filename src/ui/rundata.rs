@@ -3,11 +3,11 @@
 //! decimation, the cursor–frame link and kick detection.
 
 use crate::analysis::stats;
+use crate::protocol::image::RgbImage;
 use crate::run::layout::SIGNALS_FILE;
 use crate::run::layout::{VIDEO_FILE, VIDEO_FRAMES_FILE};
 use crate::run::store::{RunMeta, Signals, read_frame_list};
 use crate::station::finish::open_run;
-use crate::video::image::RgbImage;
 use crossbeam_channel::{Receiver, Sender, bounded, unbounded};
 use eframe::egui;
 use std::collections::{HashMap, HashSet, VecDeque};

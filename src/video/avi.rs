@@ -431,14 +431,17 @@ impl AviReader {
     /// The two fields of an interlaced frame, each line-doubled (even field
     /// first, exposed half a frame earlier): 25 interlaced frames per second
     /// play as 50 fields per second.
-    pub fn decode_fields(&mut self, index: usize) -> Result<[super::image::RgbImage; 2], String> {
+    pub fn decode_fields(
+        &mut self,
+        index: usize,
+    ) -> Result<[crate::protocol::image::RgbImage; 2], String> {
         Ok(super::deinterlace(&self.decode(index)?))
     }
 
     /// Seeks to and decodes frame `index`.
-    pub fn decode(&mut self, index: usize) -> Result<super::image::RgbImage, String> {
+    pub fn decode(&mut self, index: usize) -> Result<crate::protocol::image::RgbImage, String> {
         let j = self.read_jpeg(index).map_err(|e| e.to_string())?;
-        super::image::RgbImage::decode_jpeg(&j).map_err(|e| format!("frame {index}: {e}"))
+        crate::protocol::image::RgbImage::decode_jpeg(&j).map_err(|e| format!("frame {index}: {e}"))
     }
 }
 
@@ -543,7 +546,7 @@ fn parse_hdrl(body: &[u8]) -> Option<(u32, u32, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::video::image::RgbImage;
+    use crate::protocol::image::RgbImage;
 
     fn tmp(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("poolside-avi-{name}-{}", std::process::id()));

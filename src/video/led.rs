@@ -13,7 +13,7 @@
 //! is `E · Σ f_j`, which places the edge to a fraction of a frame; many
 //! edges at random phases average the rest.
 
-use super::image::RgbImage;
+use crate::protocol::image::RgbImage;
 use crate::run::store::SyncCheck;
 use serde::{Deserialize, Serialize};
 

@@ -66,7 +66,7 @@ impl LiveFrames {
         &self,
         n: usize,
         s: &LedCheckSettings,
-        mut decode: impl FnMut(usize) -> Option<super::image::RgbImage>,
+        mut decode: impl FnMut(usize) -> Option<crate::protocol::image::RgbImage>,
     ) -> Option<LedSeries> {
         let block = s.block_px.max(4);
         if s.roi.is_some() || block != self.led_block_px {
@@ -124,7 +124,7 @@ impl LiveAnalyser {
                     ..Default::default()
                 };
                 for (i, jpeg) in rx {
-                    let Ok(img) = super::image::RgbImage::decode_jpeg(&jpeg) else {
+                    let Ok(img) = crate::protocol::image::RgbImage::decode_jpeg(&jpeg) else {
                         continue;
                     };
                     if out.frames.len() <= i {
@@ -213,7 +213,7 @@ pub fn frames_of(dir: &Path) -> Option<Arc<LiveFrames>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::video::image::RgbImage;
+    use crate::protocol::image::RgbImage;
 
     #[test]
     fn frames_analysed_live_equal_frames_decoded_later() {

@@ -2,12 +2,11 @@
 //! de-interlacing, and the LED check on sync.
 
 pub mod avi;
-pub mod image;
 pub mod led;
 pub mod live;
 pub mod tracking;
 
-use image::RgbImage;
+use crate::protocol::image::RgbImage;
 
 /// Splits an interlaced frame into its two fields, each line-doubled back
 /// to full height ("bob"): 25 interlaced frames per second become 50 fields.

@@ -3,7 +3,7 @@
 //! to the athlete. Code holds the mechanics; the numbers live in the file,
 //! with their sources.
 
-use crate::run::files::{StoreError, read_json};
+use crate::files::{StoreError, read_json};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 

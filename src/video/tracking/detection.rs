@@ -2,7 +2,7 @@
 //! each pixel unmixed into marker, suit and water, blobs and their flanks.
 
 use super::TrackerSettings;
-use crate::video::image::RgbImage;
+use crate::protocol::image::RgbImage;
 
 /// One dark blob.
 #[derive(Debug, Clone, PartialEq)]

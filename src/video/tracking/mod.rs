@@ -25,8 +25,8 @@
 //! `assignment.rs` assigns one frame's blobs to the markers; `sequence.rs`
 //! reads the body order off the first still frame and tracks frame by frame.
 
-use super::image::RgbImage;
 use crate::body::{Landmark, N_POINTS, PointSeries, Units};
+use crate::protocol::image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 mod assignment;
