@@ -119,8 +119,6 @@ impl ImuDeviceInfo {
     }
 }
 
-/// The IMU's outages are the DAQ's: one type, the same serialised fields.
-
 /// Counts kept by one reader; saved with the run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ImuReaderStats {
