@@ -27,15 +27,7 @@ impl Biquad {
         cutoff_hz: f64,
         sample_rate_hz: f64,
     ) -> Result<Self, String> {
-        if !(cutoff_hz > 0.0
-            && sample_rate_hz > 0.0
-            && cutoff_hz.is_finite()
-            && sample_rate_hz.is_finite())
-        {
-            return Err(format!(
-                "bad filter: cutoff {cutoff_hz} Hz at {sample_rate_hz} Hz"
-            ));
-        }
+        check_rates(cutoff_hz, sample_rate_hz)?;
         let warped = (PI * cutoff_hz / sample_rate_hz).tan() / double_pass_correction();
         if !(warped.is_finite() && warped > 0.0) || cutoff_hz >= 0.45 * sample_rate_hz {
             return Err(format!(
@@ -149,15 +141,7 @@ pub fn lowpass4_filtfilt(
     cutoff_hz: f64,
     sample_rate_hz: f64,
 ) -> Result<Vec<f64>, String> {
-    if !(cutoff_hz > 0.0
-        && sample_rate_hz > 0.0
-        && cutoff_hz.is_finite()
-        && sample_rate_hz.is_finite())
-    {
-        return Err(format!(
-            "bad filter: cutoff {cutoff_hz} Hz at {sample_rate_hz} Hz"
-        ));
-    }
+    check_rates(cutoff_hz, sample_rate_hz)?;
     if cutoff_hz >= 0.45 * sample_rate_hz {
         return Err(format!(
             "cutoff {cutoff_hz} Hz is too close to the Nyquist frequency of {sample_rate_hz} Hz sampling"
@@ -174,6 +158,21 @@ pub fn lowpass4_filtfilt(
         y = Biquad::from_prewarped_q(k, q).filtfilt(&y, pad);
     }
     Ok(y)
+}
+
+/// A cutoff and a sample rate a filter can be designed for.
+fn check_rates(cutoff_hz: f64, sample_rate_hz: f64) -> Result<(), String> {
+    if cutoff_hz > 0.0
+        && sample_rate_hz > 0.0
+        && cutoff_hz.is_finite()
+        && sample_rate_hz.is_finite()
+    {
+        Ok(())
+    } else {
+        Err(format!(
+            "bad filter: cutoff {cutoff_hz} Hz at {sample_rate_hz} Hz"
+        ))
+    }
 }
 
 #[cfg(test)]

@@ -161,26 +161,8 @@ fn end_derivatives(x: &[f64], y: &[f64], idx: std::ops::Range<usize>, at: usize)
 impl QuinticSpline {
     /// Builds the spline; at least six knots, finite and strictly increasing.
     pub fn new(x: &[f64], y: &[f64]) -> Result<Self, SplineError> {
-        if x.len() != y.len() {
-            return Err(SplineError::LengthMismatch {
-                x: x.len(),
-                y: y.len(),
-            });
-        }
+        super::spline::check_knots(x, y, 6)?;
         let n = x.len();
-        if n < 6 {
-            return Err(SplineError::TooFewKnots(n));
-        }
-        if let Some(index) = x
-            .iter()
-            .zip(y)
-            .position(|(a, b)| !a.is_finite() || !b.is_finite())
-        {
-            return Err(SplineError::NonFinite { index });
-        }
-        if let Some(i) = x.windows(2).position(|w| w[1] <= w[0]) {
-            return Err(SplineError::NotIncreasing { index: i + 1 });
-        }
         let h: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).collect();
         // Unknowns scaled by the mean step (D = d·s, C = c·s²) and rows by
         // s³ and s⁴, so the blocks are O(1) whatever the units of time.
@@ -312,19 +294,7 @@ impl QuinticSpline {
 
     /// Evaluates at points in ascending order in linear time.
     pub fn evaluate_sorted(&self, xs: &[f64]) -> Vec<SplinePoint> {
-        let last = self.x.len() - 2;
-        let mut i = 0;
-        xs.iter()
-            .map(|&x| {
-                if x < self.x[i] {
-                    i = self.interval(x);
-                }
-                while i < last && x >= self.x[i + 1] {
-                    i += 1;
-                }
-                self.eval_in(i, x)
-            })
-            .collect()
+        super::spline::walk_sorted(&self.x, xs, |x| self.interval(x), |i, x| self.eval_in(i, x))
     }
 }
 

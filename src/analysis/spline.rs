@@ -213,19 +213,7 @@ impl CubicSpline {
     /// walking cursor instead of one binary search per point). Unsorted input
     /// still gives correct values, only slower.
     pub fn evaluate_sorted(&self, xs: &[f64]) -> Vec<SplinePoint> {
-        let last = self.x.len() - 2;
-        let mut i = 0;
-        xs.iter()
-            .map(|&x| {
-                if x < self.x[i] {
-                    i = self.interval(x);
-                }
-                while i < last && x >= self.x[i + 1] {
-                    i += 1;
-                }
-                self.eval_in(i, x)
-            })
-            .collect()
+        walk_sorted(&self.x, xs, |x| self.interval(x), |i, x| self.eval_in(i, x))
     }
 
     /// Integral of the spline from the first knot to `x` (negative for `x`
@@ -317,6 +305,30 @@ pub fn uniform_grid(start: f64, end: f64, rate_hz: f64) -> Result<Vec<f64>, Spli
     Ok((0..=n)
         .map(|i| if i == n { end } else { start + step * i as f64 })
         .collect())
+}
+
+/// Values at points in ascending order, in linear time: a cursor walks the
+/// knots `x` instead of one binary search (`interval`) per point. Unsorted
+/// points still give correct values, only slower.
+pub(crate) fn walk_sorted<T>(
+    x: &[f64],
+    xs: &[f64],
+    interval: impl Fn(f64) -> usize,
+    eval_in: impl Fn(usize, f64) -> T,
+) -> Vec<T> {
+    let last = x.len() - 2;
+    let mut i = 0;
+    xs.iter()
+        .map(|&t| {
+            if t < x[i] {
+                i = interval(t);
+            }
+            while i < last && t >= x[i + 1] {
+                i += 1;
+            }
+            eval_in(i, t)
+        })
+        .collect()
 }
 
 #[cfg(test)]

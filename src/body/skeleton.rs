@@ -120,6 +120,20 @@ pub struct SegmentLengths {
 }
 
 impl SegmentLengths {
+    /// The seven segments from the toes to the fingertips: foot, shank,
+    /// thigh, trunk, upper arm, forearm, hand.
+    pub fn along_body_m(&self) -> [f64; 7] {
+        [
+            self.foot_m,
+            self.shank_m,
+            self.thigh_m,
+            self.trunk_m,
+            self.upper_arm_m,
+            self.forearm_m,
+            self.hand_m,
+        ]
+    }
+
     /// Lengths as fractions of stature after de Leva (1996) male segment
     /// lengths (1741 mm stature): thigh 422 mm, shank 434 mm, upper arm
     /// 282 mm, forearm 269 mm; foot is ankle centre to pointed toe tip,

@@ -328,15 +328,7 @@ impl BodyModel {
     /// The strip body for these segment lengths: each segment split into its
     /// number of equal strips.
     pub fn strip_body(&self, l: &SegmentLengths, height_m: f64) -> StripBody {
-        let seg_len = [
-            l.foot_m,
-            l.shank_m,
-            l.thigh_m,
-            l.trunk_m,
-            l.upper_arm_m,
-            l.forearm_m,
-            l.hand_m,
-        ];
+        let seg_len = l.along_body_m();
         let mut joint_a_m = [0.0; 8];
         for i in 0..7 {
             joint_a_m[i + 1] = joint_a_m[i] + seg_len[i];

@@ -283,15 +283,7 @@ pub fn mean_lengths(points: &PointSeries) -> Result<SegmentLengths, KinematicsEr
         hand_m: m(Wrist, Fingertip),
         pelvis_marker_m: m(PelvisLower, PelvisUpper),
     };
-    let all = [
-        l.foot_m,
-        l.shank_m,
-        l.thigh_m,
-        l.trunk_m,
-        l.upper_arm_m,
-        l.forearm_m,
-        l.hand_m,
-    ];
+    let all = l.along_body_m();
     if all.iter().any(|x| !(x.is_finite() && *x > 1e-6)) {
         return Err(KinematicsError::DegenerateSegment { frame: 0 });
     }

@@ -299,6 +299,42 @@ pub struct ImuRecorder {
     pub alarm: WriteAlarm,
 }
 
+/// One sensor's reader settings for a run.
+fn reader_config(s: &ImuSensorSpec, options: &ImuOptions) -> ShimmerReaderConfig {
+    ShimmerReaderConfig {
+        segment: s.segment,
+        port: s.port.clone(),
+        rate_hz: options.rate_hz,
+        calibration: s.calibration.clone(),
+        ..Default::default()
+    }
+}
+
+/// The writer thread "imu-recorder" appending the readers' samples to
+/// `run_dir`, with the live view and the write alarm it keeps.
+fn spawn_writer(
+    clock: SessionClock,
+    run_dir: &Path,
+    options: &ImuOptions,
+    rx: Receiver<ImuEvent>,
+) -> Result<(JoinHandle<WriterOutcome>, SharedImuLive, WriteAlarm), AcqError> {
+    let dir = run_dir.to_path_buf();
+    let filter = options.filter;
+    let live: SharedImuLive = Default::default();
+    let l = live.clone();
+    let alarm = WriteAlarm::default();
+    let seam = WriterSeam {
+        clock,
+        alarm: alarm.clone(),
+        open: crate::run::disk::file_opener(),
+    };
+    let writer = std::thread::Builder::new()
+        .name("imu-recorder".into())
+        .spawn(move || writer_loop(dir, rx, filter, l, seam))
+        .map_err(|e| AcqError::Thread(e.to_string()))?;
+    Ok((writer, live, alarm))
+}
+
 impl ImuRecorder {
     /// Starts every reader (each configures its device and starts
     /// streaming) and the writer thread "imu-recorder" appending to
@@ -310,30 +346,10 @@ impl ImuRecorder {
         options: ImuOptions,
     ) -> Result<Self, AcqError> {
         let (tx, rx) = crossbeam_channel::bounded(1 << 17);
-        let dir = run_dir.to_path_buf();
-        let filter = options.filter;
-        let live: SharedImuLive = Default::default();
-        let l = live.clone();
-        let alarm = WriteAlarm::default();
-        let seam = WriterSeam {
-            clock,
-            alarm: alarm.clone(),
-            open: crate::run::disk::file_opener(),
-        };
-        let writer = std::thread::Builder::new()
-            .name("imu-recorder".into())
-            .spawn(move || writer_loop(dir, rx, filter, l, seam))
-            .map_err(|e| AcqError::Thread(e.to_string()))?;
+        let (writer, live, alarm) = spawn_writer(clock, run_dir, &options, rx)?;
         let mut readers = Vec::new();
         for s in sensors {
-            let cfg = ShimmerReaderConfig {
-                segment: s.segment,
-                port: s.port.clone(),
-                rate_hz: options.rate_hz,
-                calibration: s.calibration.clone(),
-                ..Default::default()
-            };
-            match ShimmerReader::start(cfg, clock, tx.clone()) {
+            match ShimmerReader::start(reader_config(s, &options), clock, tx.clone()) {
                 Ok(r) => readers.push(r),
                 Err(e) => {
                     for r in readers {
@@ -377,14 +393,7 @@ impl ImuRecorder {
         let mut readers = Vec::new();
         let mut failed = Vec::new();
         for s in sensors {
-            let cfg = ShimmerReaderConfig {
-                segment: s.segment,
-                port: s.port.clone(),
-                rate_hz: options.rate_hz,
-                calibration: s.calibration.clone(),
-                ..Default::default()
-            };
-            match ShimmerReader::start(cfg, clock, tx.clone()) {
+            match ShimmerReader::start(reader_config(s, &options), clock, tx.clone()) {
                 Ok(r) => readers.push(r),
                 Err(e) => failed.push((s.clone(), e)),
             }
@@ -393,20 +402,7 @@ impl ImuRecorder {
         if readers.is_empty() {
             return Ok((None, failed));
         }
-        let dir = run_dir.to_path_buf();
-        let filter = options.filter;
-        let live: SharedImuLive = Default::default();
-        let l = live.clone();
-        let alarm = WriteAlarm::default();
-        let seam = WriterSeam {
-            clock,
-            alarm: alarm.clone(),
-            open: crate::run::disk::file_opener(),
-        };
-        let writer = std::thread::Builder::new()
-            .name("imu-recorder".into())
-            .spawn(move || writer_loop(dir, rx, filter, l, seam))
-            .map_err(|e| AcqError::Thread(e.to_string()))?;
+        let (writer, live, alarm) = spawn_writer(clock, run_dir, &options, rx)?;
         Ok((
             Some(Self {
                 run_dir: run_dir.to_path_buf(),

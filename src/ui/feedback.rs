@@ -401,16 +401,10 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
         let ui = &mut cols[0];
         ui.strong("Mean and spread");
         let s = &run.meta.summary;
-        let f =
-            |v: Option<f64>, d: usize| v.map(|x| format!("{x:.d$}")).unwrap_or_else(|| "–".into());
+        let f = traces::figure;
         egui::Grid::new("fb-summary").num_columns(2).show(ui, |ui| {
-            ui.label("velocity (run)");
-            ui.label(format!(
-                "{} ± {} m/s",
-                f(s.mean_velocity_m_s, 3),
-                f(s.sd_velocity_m_s, 3)
-            ));
-            ui.end_row();
+            let v = (s.mean_velocity_m_s, s.sd_velocity_m_s);
+            traces::mean_sd_row(ui, "velocity (run)", v, 3, "m/s");
             ui.label("min / max");
             ui.label(format!(
                 "{} / {} m/s",
@@ -421,13 +415,8 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
             ui.label("distance");
             ui.label(format!("{} m", f(s.distance_m, 2)));
             ui.end_row();
-            ui.label("force (run)");
-            ui.label(format!(
-                "{} ± {} N",
-                f(s.mean_force_n, 1),
-                f(s.sd_force_n, 1)
-            ));
-            ui.end_row();
+            let force = (s.mean_force_n, s.sd_force_n);
+            traces::mean_sd_row(ui, "force (run)", force, 1, "N");
         });
         if let Some(st) = &fb.traces.stats {
             ui.strong("Mean window");

@@ -243,9 +243,31 @@ pub fn show(
     st.view = new_view;
 }
 
+/// A figure in a grid, "–" when absent.
+pub fn figure(v: Option<f64>, decimals: usize) -> String {
+    v.map(|x| format!("{x:.decimals$}"))
+        .unwrap_or_else(|| "–".into())
+}
+
+/// One grid row `label | mean ± sd unit`.
+pub fn mean_sd_row(
+    ui: &mut egui::Ui,
+    label: &str,
+    mean_sd: (Option<f64>, Option<f64>),
+    decimals: usize,
+    unit: &str,
+) {
+    ui.label(label);
+    ui.label(format!(
+        "{} ± {} {unit}",
+        figure(mean_sd.0, decimals),
+        figure(mean_sd.1, decimals)
+    ));
+    ui.end_row();
+}
+
 /// The mean window's figures in words.
 pub fn stats_grid(ui: &mut egui::Ui, s: &SpanStats) {
-    let f = |v: Option<f64>, d: usize| v.map(|x| format!("{x:.d$}")).unwrap_or_else(|| "–".into());
     egui::Grid::new("span-stats").num_columns(2).show(ui, |ui| {
         ui.label("window");
         ui.label(format!(
@@ -255,20 +277,14 @@ pub fn stats_grid(ui: &mut egui::Ui, s: &SpanStats) {
             s.to_s - s.from_s
         ));
         ui.end_row();
-        ui.label("velocity");
-        ui.label(format!(
-            "{} ± {} m/s",
-            f(s.mean_velocity_m_s, 3),
-            f(s.sd_velocity_m_s, 3)
-        ));
-        ui.end_row();
-        ui.label("force");
-        ui.label(format!(
-            "{} ± {} N",
-            f(s.mean_force_n, 1),
-            f(s.sd_force_n, 1)
-        ));
-        ui.end_row();
+        mean_sd_row(
+            ui,
+            "velocity",
+            (s.mean_velocity_m_s, s.sd_velocity_m_s),
+            3,
+            "m/s",
+        );
+        mean_sd_row(ui, "force", (s.mean_force_n, s.sd_force_n), 1, "N");
         ui.label("peaks / troughs");
         ui.label(format!("{} / {}", s.peaks.len(), s.troughs.len()));
         ui.end_row();

@@ -77,6 +77,22 @@ pub fn line_edges(t_s: &[f64], on: &[bool]) -> Vec<(f64, bool)> {
         .collect()
 }
 
+/// The DAQ line's edges, or the check's answer when it flashed less than
+/// twice.
+fn daq_flashes(daq_t_s: &[f64], daq_led: &[bool]) -> Result<Vec<(f64, bool)>, LedCheck> {
+    let daq = line_edges(daq_t_s, daq_led);
+    if daq.len() < 2 {
+        return Err(not_verified(
+            "no LED flashes on the DAQ line".into(),
+            0,
+            daq.len(),
+            None,
+            None,
+        ));
+    }
+    Ok(daq)
+}
+
 fn daq_state_at(edges: &[(f64, bool)], initial: bool, t: f64) -> bool {
     let i = edges.partition_point(|e| e.0 <= t);
     if i == 0 { initial } else { edges[i - 1].1 }
@@ -166,16 +182,10 @@ pub fn check(
     daq_led: &[bool],
     settings: &LedCheckSettings,
 ) -> LedCheck {
-    let daq = line_edges(daq_t_s, daq_led);
-    if daq.len() < 2 {
-        return not_verified(
-            "no LED flashes on the DAQ line".into(),
-            0,
-            daq.len(),
-            None,
-            None,
-        );
-    }
+    let daq = match daq_flashes(daq_t_s, daq_led) {
+        Ok(d) => d,
+        Err(no) => return no,
+    };
     if frame_t_s.len() < 3 {
         return not_verified("too few video frames".into(), 0, daq.len(), None, None);
     }
@@ -222,17 +232,11 @@ pub fn check_series(
     daq_led: &[bool],
     settings: &LedCheckSettings,
 ) -> LedCheck {
-    let daq = line_edges(daq_t_s, daq_led);
+    let daq = match daq_flashes(daq_t_s, daq_led) {
+        Ok(d) => d,
+        Err(no) => return no,
+    };
     let initial = daq_led.first().copied().unwrap_or(false);
-    if daq.len() < 2 {
-        return not_verified(
-            "no LED flashes on the DAQ line".into(),
-            0,
-            daq.len(),
-            None,
-            None,
-        );
-    }
     let n = frame_t_s.len().min(series.len());
     if n < 3 || series.iter().take(n).any(|s| s.len() != series[0].len()) {
         return not_verified("too few video frames".into(), 0, daq.len(), None, None);
