@@ -76,20 +76,7 @@ pub fn minmax_simplex(problem: &RecruitmentProblem) -> Result<Option<f64>, Recru
                     }
                 }
                 let Some((p, _)) = leave else { return false }; // unbounded
-                let piv = t[p * w + e];
-                for col in 0..w {
-                    t[p * w + col] /= piv;
-                }
-                for r in 0..rows {
-                    if r != p {
-                        let f = t[r * w + e];
-                        if f != 0.0 {
-                            for col in 0..w {
-                                t[r * w + col] -= f * t[p * w + col];
-                            }
-                        }
-                    }
-                }
+                pivot(t, w, rows, p, e);
                 basis[p] = e;
             }
             false
@@ -110,20 +97,7 @@ pub fn minmax_simplex(problem: &RecruitmentProblem) -> Result<Option<f64>, Recru
         if basis[r] >= art0
             && let Some(e) = (0..art0).find(|&j| !basis.contains(&j) && t[r * w + j].abs() > 1e-9)
         {
-            let piv = t[r * w + e];
-            for col in 0..w {
-                t[r * w + col] /= piv;
-            }
-            for q in 0..rows {
-                if q != r {
-                    let f = t[q * w + e];
-                    if f != 0.0 {
-                        for col in 0..w {
-                            t[q * w + col] -= f * t[r * w + col];
-                        }
-                    }
-                }
-            }
+            pivot(&mut t, w, rows, r, e);
             basis[r] = e;
         }
     }
@@ -176,3 +150,23 @@ pub fn minmax_simplex(problem: &RecruitmentProblem) -> Result<Option<f64>, Recru
 
 // ---------------------------------------------------------------------------
 // Tests
+
+/// One Gauss–Jordan pivot of the row-major tableau `t` (`rows` × `w`) on
+/// row `p`, column `e`: row `p` scaled to 1 there, the column cleared
+/// elsewhere.
+fn pivot(t: &mut [f64], w: usize, rows: usize, p: usize, e: usize) {
+    let piv = t[p * w + e];
+    for col in 0..w {
+        t[p * w + col] /= piv;
+    }
+    for r in 0..rows {
+        if r != p {
+            let f = t[r * w + e];
+            if f != 0.0 {
+                for col in 0..w {
+                    t[r * w + col] -= f * t[p * w + col];
+                }
+            }
+        }
+    }
+}
