@@ -79,16 +79,16 @@ pub fn line_edges(t_s: &[f64], on: &[bool]) -> Vec<(f64, bool)> {
 
 /// The DAQ line's edges, or the check's answer when it flashed less than
 /// twice.
-fn daq_flashes(daq_t_s: &[f64], daq_led: &[bool]) -> Result<Vec<(f64, bool)>, LedCheck> {
+fn daq_flashes(daq_t_s: &[f64], daq_led: &[bool]) -> Result<Vec<(f64, bool)>, Box<LedCheck>> {
     let daq = line_edges(daq_t_s, daq_led);
     if daq.len() < 2 {
-        return Err(not_verified(
+        return Err(Box::new(not_verified(
             "no LED flashes on the DAQ line".into(),
             0,
             daq.len(),
             None,
             None,
-        ));
+        )));
     }
     Ok(daq)
 }
@@ -184,7 +184,7 @@ pub fn check(
 ) -> LedCheck {
     let daq = match daq_flashes(daq_t_s, daq_led) {
         Ok(d) => d,
-        Err(no) => return no,
+        Err(no) => return *no,
     };
     if frame_t_s.len() < 3 {
         return not_verified("too few video frames".into(), 0, daq.len(), None, None);
@@ -234,7 +234,7 @@ pub fn check_series(
 ) -> LedCheck {
     let daq = match daq_flashes(daq_t_s, daq_led) {
         Ok(d) => d,
-        Err(no) => return no,
+        Err(no) => return *no,
     };
     let initial = daq_led.first().copied().unwrap_or(false);
     let n = frame_t_s.len().min(series.len());
