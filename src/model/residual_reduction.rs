@@ -200,25 +200,16 @@ pub fn effective_inertia(
     [[m, 0.0, -cz], [0.0, m + a, cx + s], [-cz, cx + s, j + ja]]
 }
 
+/// The 3×3 system `m x = b`; `None` when `m` is singular (|det| < 1e-12) or
+/// not finite.
 fn solve3(m: &[[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    let det = |a: &[[f64; 3]; 3]| {
-        a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
-            - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
-            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
-    };
-    let d = det(m);
+    let m = nalgebra::Matrix3::from_fn(|r, c| m[r][c]);
+    let d = m.determinant();
     if !d.is_finite() || d.abs() < 1e-12 {
         return None;
     }
-    let mut x = [0.0; 3];
-    for (c, xc) in x.iter_mut().enumerate() {
-        let mut mc = *m;
-        for r in 0..3 {
-            mc[r][c] = b[r];
-        }
-        *xc = det(&mc) / d;
-    }
-    Some(x)
+    let x = m.lu().solve(&nalgebra::Vector3::from(b))?;
+    Some([x[0], x[1], x[2]])
 }
 
 /// Mean of the residual samples `(F_x, F_z, M)`.
