@@ -4,7 +4,7 @@
 //! minute, reporting memory, file handles and threads after each run. A leak
 //! shows as growth from the first runs (after warm-up) to the last.
 
-use crate::demo::{DaqSimSettings, Demo, SyntheticCamera};
+use crate::demo::{DaqSimSettings, Demo, SyntheticCameraSettings};
 use crate::run::store::RunMeta;
 use crate::station::config::{CameraConfig, StationConfig, build};
 use crate::station::controller::RunSetup;
@@ -150,7 +150,7 @@ pub fn run(s: &SoakSettings) -> Result<(), String> {
             ..Default::default()
         },
     };
-    let mut ctl = build(&cfg, Some(demo.camera(&SyntheticCamera::default())))?.controller;
+    let mut ctl = build(&cfg, Some(demo.camera(&SyntheticCameraSettings::default())))?.controller;
     let clock = ctl.station.clock;
     println!(
         "soak: {:.0} min, a {:.0} s run every {:.0} s: DAQ 1 kHz, camera {:.0} fps 640×480, {} IMUs; session {}",

@@ -7,7 +7,7 @@
 //! app's demo rig and the soak bench all come through here.
 
 use crate::acquisition::camera::CameraReader;
-use crate::sim::camera::SyntheticCameraConfig;
+use crate::sim::camera::{SyntheticCamera, SyntheticCameraConfig};
 use crate::sim::daq::{DaqSimConfig, DaqSimulator};
 use crate::sim::shimmer::{CalibrationPosture, ShimmerSimulator, spawn_four};
 use crate::sim::swimmer::{Dynamics, SwimmerParams};
@@ -66,7 +66,7 @@ impl Default for DaqSimSettings {
 /// The synthetic camera's own settings (size, rate and latency are the
 /// station's [`crate::station::config::CameraConfig`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct SyntheticCamera {
+pub struct SyntheticCameraSettings {
     pub blur: bool,
     /// Sensor noise, grey levels.
     pub noise: f64,
@@ -77,7 +77,7 @@ pub struct SyntheticCamera {
     pub frame_drop_max_run: u32,
 }
 
-impl Default for SyntheticCamera {
+impl Default for SyntheticCameraSettings {
     fn default() -> Self {
         Self {
             blur: false,
@@ -181,7 +181,7 @@ impl Demo {
 
     /// The synthetic camera filming the DAQ's swimmer, its LED lit by the
     /// box's LED line.
-    pub fn camera(&self, synthetic: &SyntheticCamera) -> CameraStarter<'_> {
+    pub fn camera(&self, synthetic: &SyntheticCameraSettings) -> CameraStarter<'_> {
         let synthetic = synthetic.clone();
         Box::new(move |c, clock, events| {
             let mut cfg = SyntheticCameraConfig {
@@ -205,15 +205,13 @@ impl Demo {
             }
             cfg.drop_rate = synthetic.frame_drop_rate;
             cfg.drop_max_run = synthetic.frame_drop_max_run.max(1);
-            CameraReader::synthetic(
+            let camera = SyntheticCamera {
                 cfg,
-                self.daq.config.swimmer.clone(),
-                self.daq.start_instant(),
-                self.daq.led_line(),
-                clock,
-                events,
-            )
-            .map_err(|e| camera_thread_error(&e))
+                swimmer: self.daq.config.swimmer.clone(),
+                start: self.daq.start_instant(),
+                led: self.daq.led_line(),
+            };
+            CameraReader::start(camera, clock, events).map_err(|e| camera_thread_error(&e))
         })
     }
 

@@ -70,7 +70,7 @@ pub fn feedback(seconds: f64, blur: bool, repeats: usize) -> Result<(), String> 
 }
 
 fn stages(dir: &std::path::Path, repeats: usize) -> Result<(), String> {
-    use crate::model::chain::solve_chain as solve;
+    use crate::model::chain::solve_chain;
     use crate::run::store::RunMeta;
     use crate::solve_run::{RunOverrides, input_from_run, write_outputs};
     use std::time::Instant;
@@ -90,7 +90,7 @@ fn stages(dir: &std::path::Path, repeats: usize) -> Result<(), String> {
             .and_then(|(_, v)| v.get("seconds").and_then(serde_json::Value::as_f64))
             .unwrap_or(f64::NAN);
         let t2 = Instant::now();
-        let out = solve(&input).map_err(|e| e.to_string())?;
+        let out = solve_chain(&input).map_err(|e| e.to_string())?;
         let t3 = Instant::now();
         write_outputs(&dir, &out)?;
         let t4 = Instant::now();

@@ -2,7 +2,7 @@
 //! `docs/architecture.md`). Each command prints plain words on error and
 //! returns a failing exit code; nothing panics on bad input.
 
-use crate::demo::{DaqSimSettings, Demo, SyntheticCamera, Technique};
+use crate::demo::{DaqSimSettings, Demo, SyntheticCameraSettings, Technique};
 use crate::station::config::CameraConfig;
 use clap::{Args, Parser, Subcommand};
 use std::io::BufRead;
@@ -537,8 +537,8 @@ impl CameraArgs {
     }
 
     /// The synthetic camera's own options.
-    pub fn synthetic(&self) -> SyntheticCamera {
-        SyntheticCamera {
+    pub fn synthetic(&self) -> SyntheticCameraSettings {
+        SyntheticCameraSettings {
             blur: self.blur,
             noise: self.noise,
             interlace: self.interlace,
@@ -593,7 +593,7 @@ mod tests {
         assert!(f.content_faults.is_empty() && f.disconnect_after.is_none());
         // The plain settings the rig, demo and soak build from are these.
         assert_eq!(c.station(), CameraConfig::default());
-        assert_eq!(c.synthetic(), SyntheticCamera::default());
+        assert_eq!(c.synthetic(), SyntheticCameraSettings::default());
         assert_eq!(
             format!("{:?}", f.settings(Technique::T1, 1)),
             format!("{:?}", DaqSimSettings::default())

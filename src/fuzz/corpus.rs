@@ -253,7 +253,7 @@ pub(super) mod seeds {
     }
 
     pub fn imu_json(dir: &Path) -> Corpus {
-        use crate::acquisition::serial_reader::Outage as ImuOutage;
+        use crate::acquisition::serial_reader::Outage;
         use crate::acquisition::shimmer::ImuReaderStats;
         use crate::body::ImuSegment;
         use crate::clock::ClockFit;
@@ -270,7 +270,7 @@ pub(super) mod seeds {
             port: "/dev/rfcomm0".into(),
             packets: 50,
             lost_packets: 2,
-            disconnects: vec![ImuOutage {
+            disconnects: vec![Outage {
                 at_s: 3.5,
                 reason: "no data for 1 s".into(),
                 reconnected_at_s: Some(5.0),

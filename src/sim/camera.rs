@@ -8,7 +8,7 @@ use super::daq::LedLine;
 use super::render::{self, RenderSettings};
 use super::swimmer::{SwimmerParams, VirtualSwimmer};
 use crate::acquisition::camera::{
-    CameraEvent, CameraFrame, CameraInfo, CameraReader, CameraStats, FrameSource, send,
+    CameraEvent, CameraFrame, CameraInfo, CameraStats, FrameSource, send,
 };
 use crate::clock::SessionClock;
 use crate::protocol::image::RgbImage;
@@ -147,29 +147,6 @@ impl FrameSource for SyntheticCamera {
             clock,
             events,
             stop,
-        )
-    }
-}
-
-/// The synthetic camera started as a [`FrameSource`] of the capture thread.
-impl CameraReader {
-    pub fn synthetic(
-        cfg: SyntheticCameraConfig,
-        swimmer: SwimmerParams,
-        start: Instant,
-        led: Arc<LedLine>,
-        clock: SessionClock,
-        events: Sender<CameraEvent>,
-    ) -> std::io::Result<Self> {
-        CameraReader::start(
-            SyntheticCamera {
-                cfg,
-                swimmer,
-                start,
-                led,
-            },
-            clock,
-            events,
         )
     }
 }

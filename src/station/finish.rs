@@ -181,22 +181,22 @@ fn check_run(
     meta: &mut RunMeta,
     table: &DaqTable,
 ) -> Result<(crate::acquisition::daq_checks::StreamChecks, Vec<usize>), RunError> {
-    use crate::run::daq_flags as dc;
-    let lim = dc::run_limits(table, meta.daq.as_ref());
-    let checks = dc::check_table(table, lim);
+    use crate::run::daq_flags;
+    let lim = daq_flags::run_limits(table, meta.daq.as_ref());
+    let checks = daq_flags::check_table(table, lim);
     let keep: Vec<usize> = (0..table.len()).filter(|&i| checks.flags[i] == 0).collect();
     if let Some(what) = checks.counts.flagged_summary() {
         if checks.counts.flagged_samples > 0 {
             crate::files::write_atomic(
-                &dir.join(dc::DAQ_FLAGS_FILE),
-                dc::flags_csv(table, &checks).as_bytes(),
+                &dir.join(daq_flags::DAQ_FLAGS_FILE),
+                daq_flags::flags_csv(table, &checks).as_bytes(),
             )?;
         }
         meta.warnings.push(format!(
             "DAQ plausibility: {what}; {} of {} samples flagged and left out of velocity, force, distance and the summary (kept in {DAQ_FILE}, listed in {}); {} clock segment(s)",
             checks.counts.flagged_samples,
             table.len(),
-            dc::DAQ_FLAGS_FILE,
+            daq_flags::DAQ_FLAGS_FILE,
             checks.counts.clock_segments
         ));
     }

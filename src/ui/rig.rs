@@ -5,7 +5,7 @@
 //! come straight from the station's shared [`LiveBuffer`].
 
 use crate::acquisition::units::ForceCalibration;
-use crate::demo::{DaqSimSettings, Demo, SyntheticCamera};
+use crate::demo::{DaqSimSettings, Demo, SyntheticCameraSettings};
 use crate::rng::Rng;
 use crate::run::state::RunState;
 use crate::run::store::{CalibrationRef, RunMeta, SessionDir};
@@ -220,7 +220,7 @@ fn build_rig(cfg: &RigConfig) -> Result<Built, String> {
             ..Default::default()
         },
     };
-    let synthetic = SyntheticCamera::default();
+    let synthetic = SyntheticCameraSettings::default();
     let built = build(&station, demo.as_ref().map(|d| d.camera(&synthetic)))?;
     Ok((built.controller, demo, built.calibration))
 }
