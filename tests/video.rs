@@ -6,6 +6,15 @@ mod common;
 use poolside::run::store::{RunMeta, read_video_frames};
 use poolside::video::avi::AviReader;
 
+/// The recordings here run one at a time: five synthetic cameras rendering
+/// at 50 fps together starve each other on two cores and drop frames, which
+/// makes the LED check refuse to time edges.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn offset_ms(run: &std::path::Path) -> (f64, usize) {
     let m = RunMeta::load(run).unwrap();
     assert!(m.sync.verified, "{:?}", m.sync);
@@ -16,6 +25,7 @@ fn offset_ms(run: &std::path::Path) -> (f64, usize) {
 /// every frame has a timestamp, inspect prints frames, drops and the offset.
 #[test]
 fn video_opens_in_ffprobe_with_every_frame_stamped() {
+    let _one = one_at_a_time();
     let root = common::scratch("video20");
     let run = common::record(&root.join("2026-12-14_v"), &["--duration", "20"]);
     let avi = run.join("video.avi");
@@ -76,6 +86,7 @@ fn video_opens_in_ffprobe_with_every_frame_stamped() {
 /// noise), within 6 ms at 25 fps.
 #[test]
 fn led_offset_matches_the_capture_latency() {
+    let _one = one_at_a_time();
     let root = common::scratch("ledsync");
     let s = root.join("2026-12-14_l");
     let r50 = common::record(
@@ -117,6 +128,7 @@ fn led_offset_matches_the_capture_latency() {
 /// A hidden LED or no flashes: saved, flagged, with the reason.
 #[test]
 fn sync_not_verified_is_flagged_with_a_reason() {
+    let _one = one_at_a_time();
     let root = common::scratch("nosync");
     let s = root.join("2026-12-14_n");
     let hidden = common::record(&s, &["--duration", "6", "--hide-led"]);
@@ -144,6 +156,7 @@ fn sync_not_verified_is_flagged_with_a_reason() {
 /// No camera device: one line says so; the DAQ is recorded anyway.
 #[test]
 fn missing_camera_is_one_line_and_the_run_goes_on() {
+    let _one = one_at_a_time();
     let root = common::scratch("nocam");
     let s = root.join("2026-12-14_c");
     let out = common::poolside(&[
@@ -179,6 +192,7 @@ fn missing_camera_is_one_line_and_the_run_goes_on() {
 /// Playback times carry the LED correction; the fields of a frame split.
 #[test]
 fn playback_times_are_corrected_and_frames_split_into_fields() {
+    let _one = one_at_a_time();
     let root = common::scratch("playback");
     let run = common::record(
         &root.join("2026-12-14_p"),
