@@ -225,6 +225,18 @@ impl RunData {
         )
     }
 
+    /// The run's start on the session clock: its first DAQ sample. Every
+    /// screen, table and export shows time from here (`since_start_s`);
+    /// the files keep the session clock, which joins the instruments.
+    pub fn start_s(&self) -> f64 {
+        self.t_range().0
+    }
+
+    /// Session time `t` as time from the run's start, seconds.
+    pub fn since_start_s(&self, t: f64) -> f64 {
+        t - self.start_s()
+    }
+
     /// Velocity at `t` (linear interpolation).
     pub fn velocity_at(&self, t: f64) -> Option<f64> {
         interp(&self.sig.t_s, &self.sig.velocity_m_s, t)
