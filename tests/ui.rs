@@ -422,7 +422,7 @@ fn cursor_shows_the_frame_nearest_in_time() {
     assert_eq!(h.state().feedback.wanted_frame, Some(before + 1));
     h.key_press(egui::Key::Space);
     h.step();
-    assert!(h.state().feedback.playing);
+    assert!(h.state().feedback.playback.playing);
     // No solver results yet.
     assert!(h.query_by_label("no solver results yet").is_some());
     // Results written by another tool are picked up.

@@ -30,16 +30,18 @@ pub enum Tab {
     Operator,
     Calibration,
     Feedback,
+    Compare,
     Overlay,
     Digitise,
     Browser,
 }
 
 impl Tab {
-    const ALL: [Tab; 6] = [
+    const ALL: [Tab; 7] = [
         Tab::Operator,
         Tab::Calibration,
         Tab::Feedback,
+        Tab::Compare,
         Tab::Overlay,
         Tab::Digitise,
         Tab::Browser,
@@ -49,6 +51,7 @@ impl Tab {
             Tab::Operator => "Operator",
             Tab::Calibration => "Calibration",
             Tab::Feedback => "Feedback",
+            Tab::Compare => "Compare",
             Tab::Overlay => "Overlay",
             Tab::Digitise => "Digitise",
             Tab::Browser => "Runs",
@@ -100,6 +103,8 @@ pub struct App {
     pub operator: OperatorState,
     pub calib: CalibrationWizard,
     pub feedback: FeedbackState,
+    /// The compare screen (its run A is the feedback screen's run).
+    pub compare: super::compare::CompareState,
     pub overlay: OverlayState,
     pub browser: BrowserState,
     pub athlete: AthleteState,
@@ -175,6 +180,7 @@ impl App {
             operator: OperatorState::new(ctx),
             calib: CalibrationWizard::default(),
             feedback: FeedbackState::default(),
+            compare: Default::default(),
             overlay: OverlayState::default(),
             browser: BrowserState::default(),
             athlete: AthleteState::default(),
@@ -553,6 +559,13 @@ impl App {
             }
             Tab::Calibration => calibration::show(ui, &mut self.calib, &mut panel_ctx!(self)),
             Tab::Feedback => feedback::show(ui, &mut self.feedback, &mut panel_ctx!(self)),
+            Tab::Compare => super::compare::show(
+                ui,
+                &mut self.compare,
+                &mut self.feedback,
+                &mut panel_ctx!(self),
+                &self.browser.entries,
+            ),
             Tab::Overlay => overlay::show(
                 ui,
                 &mut self.overlay,

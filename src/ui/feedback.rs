@@ -1,18 +1,34 @@
 //! The coaches' feedback screen: the video frame beside velocity and force
 //! with a cursor at the frame's time. The frame shown is the one whose
-//! (LED-sync-corrected) timestamp is nearest the cursor. Play, pause, step,
-//! scrub, speed, keys (space, ←/→ a frame, shift+←/→ a second); mean and
-//! spread; the per-kick table; the solver's results once they exist.
+//! (LED-sync-corrected) timestamp is nearest the cursor. The video's
+//! transport (J/K/L, frame steps, 0.1×–2×, loops) is `video_controls.rs`,
+//! its zoom and pan `video_view.rs`; mean and spread; the per-kick table;
+//! the solver's results once they exist.
 
 use super::export;
 use super::panel::{Command, PanelCtx};
 use super::rundata::{FrameCache, Job, RunData, VideoDecoder, load_run, nearest_frame, poll_job};
 use super::traces;
+use super::{playback, video_controls, video_view};
 use eframe::egui;
+use egui::emath::RectTransform;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 pub type Loaded = Result<(RunData, Option<VideoDecoder>), String>;
+
+/// Loads a run and opens its video's decoder (a job thread).
+pub fn load_job(dir: PathBuf, ctx: &egui::Context) -> Job<Loaded> {
+    let c = ctx.clone();
+    Job::spawn("open run", ctx, move || {
+        let run = load_run(&dir)?;
+        let dec = match &run.video {
+            Some(p) => VideoDecoder::open(p, &c).ok(),
+            None => None,
+        };
+        Ok((run, dec))
+    })
+}
 
 #[derive(Default)]
 pub struct FeedbackState {
@@ -20,7 +36,21 @@ pub struct FeedbackState {
     pub loading: Option<Job<Loaded>>,
     pub frames: Option<FrameCache>,
     pub traces: traces::TraceState,
-    pub playing: bool,
+    /// Playing or paused, rate, direction, loop (the cursor is
+    /// `traces.cursor_s`).
+    pub playback: playback::Playback,
+    /// The video's zoom and pan.
+    pub zoom: video_view::ZoomPan,
+    /// Image pixel → screen for the frame as drawn this frame (None when
+    /// no frame is drawn): annotations over the video draw through it.
+    pub video_transform: Option<RectTransform>,
+    /// The video's box on screen (the frame is clipped to it).
+    pub video_rect: Option<egui::Rect>,
+    /// Another tool (drawing on the video) takes the primary drag, so it
+    /// does not pan; the wheel still zooms.
+    pub video_drag_taken: bool,
+    /// The saved playback rate has been read into `playback`.
+    pub rate_loaded: bool,
     /// The frame the cursor asks for (nearest stamp).
     pub wanted_frame: Option<usize>,
     /// The frame whose texture is drawn now.
@@ -35,16 +65,8 @@ pub struct FeedbackState {
 
 impl FeedbackState {
     pub fn open(&mut self, dir: PathBuf, ctx: &egui::Context) {
-        let c = ctx.clone();
         self.error = None;
-        self.loading = Some(Job::spawn("open run", ctx, move || {
-            let run = load_run(&dir)?;
-            let dec = match &run.video {
-                Some(p) => VideoDecoder::open(p, &c).ok(),
-                None => None,
-            };
-            Ok((run, dec))
-        }));
+        self.loading = Some(load_job(dir, ctx));
     }
 
     /// Picks up a finished load.
@@ -60,7 +82,9 @@ impl FeedbackState {
                 }
                 self.frames = dec.map(FrameCache::new);
                 self.shown_frame = None;
-                self.playing = false;
+                self.playback.pause();
+                self.playback.clear_loop();
+                self.zoom.reset();
                 self.run = Some(run);
             }
             Some(Err(e)) => self.error = Some(e),
@@ -92,51 +116,6 @@ impl FeedbackState {
         let j = (i + delta).clamp(0, run.frame_t.len() as i64 - 1) as usize;
         self.traces.cursor_s = run.frame_t[j];
     }
-
-    fn clamp_cursor(&mut self) {
-        if let Some(run) = &self.run {
-            let (a, b) = run.t_range();
-            self.traces.cursor_s = self.traces.cursor_s.clamp(a, b);
-        }
-    }
-}
-
-fn keys(ui: &egui::Ui, fb: &mut FeedbackState) {
-    if ui.ctx().egui_wants_keyboard_input() {
-        return;
-    }
-    let (space, left, right, shift, home, end) = ui.input(|i| {
-        (
-            i.key_pressed(egui::Key::Space),
-            i.key_pressed(egui::Key::ArrowLeft),
-            i.key_pressed(egui::Key::ArrowRight),
-            i.modifiers.shift,
-            i.key_pressed(egui::Key::Home),
-            i.key_pressed(egui::Key::End),
-        )
-    });
-    if space {
-        fb.playing = !fb.playing;
-    }
-    if left || right {
-        fb.playing = false;
-        let dir = if right { 1.0 } else { -1.0 };
-        if shift {
-            fb.traces.cursor_s += dir;
-            fb.clamp_cursor();
-        } else {
-            fb.step_frames(dir as i64);
-        }
-    }
-    if let Some(run) = &fb.run {
-        let (a, b) = run.t_range();
-        if home {
-            fb.traces.cursor_s = a;
-        }
-        if end {
-            fb.traces.cursor_s = b;
-        }
-    }
 }
 
 pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
@@ -158,18 +137,7 @@ pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
         }
         return;
     }
-    keys(ui, fb);
-    // Playback advances the cursor in real time × speed.
-    if fb.playing {
-        let dt = ui.input(|i| i.stable_dt).min(0.1) as f64;
-        fb.traces.cursor_s += dt * cx.settings.playback_speed;
-        let end = fb.run.as_ref().map(|r| r.t_range().1).unwrap_or(0.0);
-        if fb.traces.cursor_s >= end {
-            fb.traces.cursor_s = end;
-            fb.playing = false;
-        }
-        ui.ctx().request_repaint();
-    }
+    video_controls::run(ui, fb, &mut cx.settings.playback_speed);
     // Another tool may solve the run: look for new results every 5 s.
     if fb
         .results_checked
@@ -195,9 +163,7 @@ pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
         .resizable(true)
         .default_size(ui.available_width() * 0.45)
         .max_size(ui.available_width() * 0.6)
-        .show(ui, |ui| {
-            video(ui, &ctx, fb, &mut cx.settings.playback_speed)
-        });
+        .show(ui, |ui| video(ui, &ctx, fb));
     egui::CentralPanel::default().show(ui, |ui| {
         ui.horizontal(|ui| {
             ui.toggle_value(&mut fb.traces.span_tool, "Mean window (drag a span)");
@@ -217,7 +183,7 @@ pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
             fb.results.series.as_ref(),
         );
         if fb.traces.cursor_moved {
-            fb.playing = false;
+            fb.playback.pause();
         }
     });
     if let Some((from_s, to_s)) = fb.traces.span_done.take()
@@ -226,7 +192,6 @@ pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
         let dir = run.dir.clone();
         cx.send(Command::SaveMeanWindow { dir, from_s, to_s });
     }
-    // Speed settings may have changed from the video panel.
 }
 
 fn top_bar(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &PanelCtx) {
@@ -284,19 +249,33 @@ fn top_bar(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &PanelCtx) {
     }
 }
 
-fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState, speed: &mut f64) {
+fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState) {
     let Some(run) = fb.run.as_ref() else { return };
     let avail = ui.available_size();
+    fb.video_transform = None;
+    fb.video_rect = None;
     match (&mut fb.frames, fb.wanted_frame) {
         (Some(cache), Some(want)) => {
-            let prefetch = if fb.playing { 3 } else { 1 };
+            let prefetch = if fb.playback.playing { 3 } else { 1 };
             if let Some((shown, tex)) = cache.get(ctx, want, prefetch) {
                 fb.shown_frame = Some(shown);
-                let size = tex.size_vec2();
-                let w = avail.x.min((avail.y - 110.0).max(100.0) * size.x / size.y);
-                ui.add(
-                    egui::Image::new(&tex).fit_to_exact_size(egui::vec2(w, w * size.y / size.x)),
+                let px = tex.size_vec2();
+                let w = avail.x.min((avail.y - 150.0).max(100.0) * px.x / px.y);
+                let layer = video_view::Layer {
+                    texture: tex.id(),
+                    size_px: px,
+                    opacity: 1.0,
+                };
+                let drawn = video_view::show(
+                    ui,
+                    &mut fb.zoom,
+                    egui::vec2(w, w * px.y / px.x),
+                    &[layer],
+                    !fb.video_drag_taken,
+                    &format!("video frame {shown}"),
                 );
+                fb.video_transform = drawn.as_ref().map(|d| d.transform);
+                fb.video_rect = drawn.map(|d| d.rect);
             } else {
                 ui.allocate_space(egui::vec2(avail.x, avail.x * 0.75));
             }
@@ -325,50 +304,8 @@ fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState, speed: 
             ui.label("no video in this run");
         }
     }
-    let start = run.t_range().0;
-    ui.horizontal(|ui| {
-        if ui.button("|<").on_hover_text("start (Home)").clicked() {
-            fb.traces.cursor_s = start;
-        }
-        if ui
-            .button("< frame")
-            .on_hover_text("previous frame (left arrow)")
-            .clicked()
-        {
-            fb.playing = false;
-            fb.step_frames(-1);
-        }
-        let label = if fb.playing { "Pause" } else { "Play" };
-        if ui.button(label).on_hover_text("space").clicked() {
-            fb.playing = !fb.playing;
-        }
-        if ui
-            .button("frame >")
-            .on_hover_text("next frame (right arrow)")
-            .clicked()
-        {
-            fb.playing = false;
-            fb.step_frames(1);
-        }
-        egui::ComboBox::new("speed", "speed")
-            .selected_text(format!("×{speed}"))
-            .show_ui(ui, |ui| {
-                for v in [0.1, 0.25, 0.5, 1.0, 2.0] {
-                    ui.selectable_value(speed, v, format!("×{v}"));
-                }
-            });
-    });
+    video_controls::transport(ui, fb, avail.x);
     let Some(run) = fb.run.as_ref() else { return };
-    let (a, b) = run.t_range();
-    let mut c = fb.traces.cursor_s;
-    ui.spacing_mut().slider_width = (avail.x - 180.0).max(80.0);
-    if ui
-        .add(egui::Slider::new(&mut c, a..=b).suffix(" s").text("scrub"))
-        .changed()
-    {
-        fb.traces.cursor_s = c;
-        fb.playing = false;
-    }
     if let Some(v) = run.velocity_at(fb.traces.cursor_s) {
         ui.label(
             egui::RichText::new(format!(
