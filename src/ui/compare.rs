@@ -423,3 +423,51 @@ pub fn show(
     }
     video_controls::transport(ui, fb, avail.x);
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ev(start: f64, kicks: &[f64], led: Option<f64>) -> RunEvents {
+        RunEvents {
+            start_s: start,
+            kick_starts: kicks.to_vec(),
+            first_led_s: led,
+        }
+    }
+
+    #[test]
+    fn offset_puts_the_events_together() {
+        // Two runs on one session clock, minutes apart.
+        let a = ev(163.0, &[164.1, 164.8, 165.5], Some(163.9));
+        let b = ev(456.0, &[457.3, 458.0], Some(456.4));
+        let led = offset_s(&a, &b, AlignOn::FirstLed, 0, 0.0).unwrap();
+        assert!((led - (456.4 - 163.9)).abs() < 1e-9, "{led}");
+        let k = offset_s(&a, &b, AlignOn::KickStart, 1, 0.0).unwrap();
+        assert!((k - (458.0 - 164.8)).abs() < 1e-9, "{k}");
+        // A's kick 2 start maps onto B's kick 2 start.
+        assert!((164.8 + k - 458.0).abs() < 1e-9);
+        let s = offset_s(&a, &b, AlignOn::RunStart, 0, 0.04).unwrap();
+        assert!((s - (293.0 + 0.04)).abs() < 1e-9, "{s}");
+    }
+
+    #[test]
+    fn missing_events_are_named() {
+        let a = ev(0.0, &[1.0, 2.0, 3.0], None);
+        let b = ev(0.0, &[1.5], Some(0.3));
+        assert_eq!(
+            offset_s(&a, &b, AlignOn::FirstLed, 0, 0.0),
+            Err(AlignError::NoLed('A'))
+        );
+        let e = offset_s(&a, &b, AlignOn::KickStart, 2, 0.0).unwrap_err();
+        assert_eq!(
+            e,
+            AlignError::NoKick {
+                run: 'B',
+                kick: 3,
+                count: 1
+            }
+        );
+        assert_eq!(e.to_string(), "run B has no kick 3 (it has 1)");
+    }
+}

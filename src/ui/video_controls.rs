@@ -11,14 +11,15 @@ use egui::Key;
 
 /// The keys, as the help tooltip shows them.
 pub const KEYS_HELP: &str = "\
-J / K / L — play backwards / pause / play forwards (J or L again: faster)
-K held + J / L — one frame back / forwards
-space — play / pause
-← / → — one frame
-shift + ← / → — one second
-ctrl + ← / → — previous / next kick start
-Home / End — start / end of the run
-on the video: wheel or pinch zooms about the pointer, drag pans, double-click fits";
+J / K / L: play backwards / pause / play forwards (J or L again: faster)
+K held + J / L: one frame back / forwards
+space: play / pause
+left / right arrow: one frame
+shift + left / right: one second
+ctrl + left / right: previous / next kick start
+Home / End: start / end of the run
+On the video: the wheel (or a pinch) zooms about the pointer, a drag pans,
+a double-click fits the frame again.";
 
 #[derive(Default)]
 struct Pressed {
@@ -183,7 +184,7 @@ pub fn transport(ui: &mut egui::Ui, fb: &mut FeedbackState, width: f32) {
         }
         let reversing = fb.playback.playing && fb.playback.direction == Direction::Reverse;
         if ui
-            .selectable_label(reversing, "◀ Reverse")
+            .selectable_label(reversing, "Reverse")
             .on_hover_text("play backwards (J; J again: faster)")
             .clicked()
         {
@@ -220,7 +221,7 @@ pub fn transport(ui: &mut egui::Ui, fb: &mut FeedbackState, width: f32) {
                 .text("speed"),
         );
         fb.playback.set_rate(rate);
-        ui.label("⌨ keys").on_hover_text(KEYS_HELP);
+        ui.label("Keys (?)").on_hover_text(KEYS_HELP);
     });
     ui.horizontal_wrapped(|ui| {
         let on = fb.playback.loop_on;
