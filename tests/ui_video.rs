@@ -317,12 +317,30 @@ fn a_looped_kick_wraps_inside_the_kick() {
     // 50 × 0.08 s = 4 s over a 0.667 s kick: 5 or 6 wraps.
     assert!((5..=6).contains(&wraps), "{wraps}");
     assert!(h.state().feedback.playback.playing);
-    // Off again: plays on past the kick.
-    click(&mut h, "Loop kick");
-    for _ in 0..20 {
+    // The mean window loops the same way.
+    let (a, b) = (k.start_s - 1.0, k.end_s + 0.5);
+    {
+        let fb = &mut h.state_mut().feedback;
+        let r = fb.run.take().unwrap();
+        fb.traces.set_span(&r, a, b);
+        fb.run = Some(r);
+    }
+    h.step();
+    click(&mut h, "Loop window");
+    assert_eq!(h.state().feedback.playback.loop_span(), Some((a, b)));
+    assert!(h.query_by_label_contains("looping mean window").is_some());
+    for _ in 0..50 {
+        h.step();
+        let c = cursor(&h);
+        assert!(c >= a && c <= b, "{c} outside the window {a}..{b}");
+    }
+    // Off again: plays on past the window.
+    click(&mut h, "Loop window");
+    // 40 × 0.08 s = 3.2 s, longer than the 2.2 s window.
+    for _ in 0..40 {
         h.step();
     }
-    assert!(cursor(&h) > k.end_s);
+    assert!(cursor(&h) > b, "{}", cursor(&h));
     drop(h);
     let _ = std::fs::remove_dir_all(&root);
 }
@@ -430,6 +448,66 @@ fn superimposed_draws_b_over_a_at_the_chosen_opacity() {
     h.step();
     let p = painted_frames(&h);
     assert_eq!(p[1].tint.a(), 204, "{:?}", p[1].tint);
+    drop(h);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn the_video_zooms_about_the_pointer_pans_and_fits_again() {
+    let root = common::scratch("ui-video-zoom");
+    let (dir, _) = run_with_video("R-zoom", &root, 1.0, 0.0, 0);
+    let mut app = App::new(&egui::Context::default(), settings(&root), false);
+    app.open_in_feedback(dir);
+    let mut h = harness(app);
+    wait(&mut h, "a frame", 10.0, |a| {
+        a.feedback.video_transform.is_some()
+    });
+    let fb = &h.state().feedback;
+    let (rect, t) = (fb.video_rect.unwrap(), fb.video_transform.unwrap());
+    // Fitted: the frame's 64 × 48 pixels fill the box.
+    assert_eq!(t.transform_pos(egui::pos2(0.0, 0.0)), rect.min);
+    assert!((t.transform_pos(egui::pos2(64.0, 48.0)) - rect.max).length() < 1e-3);
+    // A pinch of 2× with the pointer right of centre: the image point
+    // under the pointer stays there (float rect maps: 0.01 pt).
+    let p = rect.center() + egui::vec2(rect.width() * 0.25, -rect.height() * 0.1);
+    let under = t.inverse().transform_pos(p);
+    h.hover_at(p);
+    h.step();
+    h.event(egui::Event::Zoom(2.0));
+    h.step();
+    h.step();
+    let fb = &h.state().feedback;
+    assert!((fb.zoom.zoom - 2.0).abs() < 1e-6, "{:?}", fb.zoom);
+    let t2 = fb.video_transform.unwrap();
+    assert!((t2.transform_pos(under) - p).length() < 0.01);
+    // Twice the pixels per point.
+    let sx = |t: &egui::emath::RectTransform| t.scale().x;
+    assert!((sx(&t2) / sx(&t) - 2.0).abs() < 1e-4);
+    // A drag of 30 pt left pans the frame with it.
+    let before = fb.zoom.pan;
+    h.drag_at(p);
+    h.step();
+    for k in 1..=3 {
+        h.hover_at(p - egui::vec2(10.0 * k as f32, 0.0));
+        h.step();
+    }
+    h.drop_at(p - egui::vec2(30.0, 0.0));
+    h.step();
+    let pan = h.state().feedback.zoom.pan;
+    assert!(
+        (pan.x - (before.x - 30.0)).abs() < 0.5,
+        "{before:?} {pan:?}"
+    );
+    // Fit video: back to the whole frame.
+    click(&mut h, "Fit video");
+    let fb = &h.state().feedback;
+    assert!(fb.zoom.is_fitted(), "{:?}", fb.zoom);
+    assert_eq!(
+        fb.video_transform
+            .unwrap()
+            .transform_pos(egui::pos2(0.0, 0.0)),
+        rect.min
+    );
     drop(h);
     let _ = std::fs::remove_dir_all(&root);
 }
