@@ -213,6 +213,7 @@ pub fn transport(ui: &mut egui::Ui, fb: &mut FeedbackState, width: f32) {
             })
             .response
             .on_hover_text("playback speed");
+        ui.spacing_mut().slider_width = 70.0;
         ui.add(
             egui::Slider::new(&mut rate, playback::MIN_RATE..=playback::MAX_RATE)
                 .logarithmic(true)
