@@ -133,9 +133,10 @@ pub fn show(
     } else if panning {
         zp.pan_by(rect, px, resp.drag_delta());
     }
-    if resp.hovered()
-        && let Some(p) = resp.hover_pos()
-    {
+    // The pointer over the box, even when a widget drawn over the frame
+    // (an annotation tool) has the hover: the wheel still zooms.
+    let over = ui.rect_contains_pointer(rect);
+    if over && let Some(p) = ui.input(|i| i.pointer.hover_pos()) {
         let (scroll, pinch) = ui.input(|i| (i.smooth_scroll_delta.y, i.zoom_delta()));
         // A wheel notch (~50 pt) zooms by ~1.2×.
         let factor = pinch * (scroll * 0.004).exp();
@@ -143,7 +144,7 @@ pub fn show(
             zp.zoom_about(rect, px, p, factor);
         }
     }
-    if resp.hovered() && !zp.is_fitted() {
+    if over && !zp.is_fitted() {
         ui.ctx().set_cursor_icon(egui::CursorIcon::Grab);
     }
     let painter = ui.painter_at(rect);
