@@ -413,6 +413,10 @@ pub fn show(
             cs.wanted[k].map_or("no video".into(), |i| format!("frame {i}")),
             at.map_or(f64::NAN, |t| run.since_start_s(t)),
         );
+        if !run.meta.sync.verified {
+            // Its frames may sit off its data (and off the other run).
+            text.push_str(" (LED sync NOT verified)");
+        }
         let (f0, f1) = (run.frame_t.first(), run.frame_t.last());
         if f0.is_some_and(|&t| cursor < t) {
             text.push_str(" (before its video)");
