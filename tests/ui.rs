@@ -529,11 +529,12 @@ fn exports_png_svg_and_spreadsheet() {
         res.contains("\"mean thrust (N)\",99.1,questionable"),
         "{res}"
     );
-    let clip = poolside::ui::export::video_clip(&dir, "R-video", &out).unwrap();
-    assert_eq!(
-        std::fs::metadata(clip).unwrap().len(),
-        std::fs::metadata(dir.join("video.avi")).unwrap().len()
-    );
+    // The clip is in → out with the data burned in (tests/clip.rs checks
+    // it); here the whole run's 200 frames.
+    let spec = poolside::video::clip::ClipSpec::new(-1.0, 20.0);
+    let clip = poolside::ui::export::video_clip(&dir, "R-video", &out, spec, false).unwrap();
+    let r = poolside::video::avi::AviReader::open(&clip[0]).unwrap();
+    assert_eq!(r.frame_count(), 200);
     let _ = std::fs::remove_dir_all(&root);
 }
 

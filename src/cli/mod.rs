@@ -9,6 +9,7 @@ use std::io::BufRead;
 use std::path::PathBuf;
 
 mod calibrate;
+mod export_clip;
 mod feedback_bench;
 mod inspect;
 mod record;
@@ -53,6 +54,9 @@ pub enum Command {
     /// Kinematics → Lighthill thrust on a saved run (tracking its video) or
     /// on a kinematics CSV; writes results.json and result series.
     Solve(Box<crate::cli_solve::SolveArgs>),
+    /// A trimmed clip of a saved run's video (in → out, seconds from the
+    /// run's start) with the velocity and cursor drawn on; AVI, MP4 too.
+    ExportClip(Box<export_clip::ExportClipArgs>),
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -460,6 +464,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             which: BenchWhich::Muscles { kicks, rate },
         }) => crate::bench::muscles(kicks, rate),
         Some(Command::Solve(a)) => crate::cli_solve::run(&a),
+        Some(Command::ExportClip(a)) => export_clip::export_clip(&a),
         Some(Command::Bench {
             which: BenchWhich::Solve { kicks, technique },
         }) => crate::bench::solve(kicks, technique),

@@ -1,6 +1,7 @@
 //! Runs: folders and files, their states, calibration, the database,
 //! the typed results record.
 
+pub mod annotations;
 pub mod calibration;
 pub mod daq_flags;
 pub mod db;

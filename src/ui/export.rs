@@ -316,12 +316,19 @@ pub fn results_csv(r: &Results) -> String {
 }
 
 /// Copies the run's video (Motion-JPEG AVI) as `<run>.avi`.
-pub fn video_clip(dir: &Path, run_id: &str, out: &Path) -> Result<PathBuf, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let to = out.join(format!("{run_id}.avi"));
-    std::fs::copy(dir.join(crate::run::layout::VIDEO_FILE), &to)
-        .map_err(|e| format!("{}: {e}", to.display()))?;
-    Ok(to)
+/// The clip from in to out (times from the run's start) with the velocity
+/// and cursor burned in (`video::clip`), as AVI, and MP4 through ffmpeg
+/// when `mp4`.
+pub fn video_clip(
+    dir: &Path,
+    run_id: &str,
+    out: &Path,
+    spec: crate::video::clip::ClipSpec,
+    mp4: bool,
+) -> Result<Vec<PathBuf>, String> {
+    let (clip, mp4) =
+        crate::video::clip::export(dir, run_id, out, &spec, mp4).map_err(|e| e.to_string())?;
+    Ok([Some(clip.avi), mp4].into_iter().flatten().collect())
 }
 
 pub const XLSX_COLUMNS: [&str; 34] = [

@@ -31,6 +31,8 @@ pub struct FeedbackState {
     pub error: Option<String>,
     /// The solver's results of the open run.
     pub results: super::solver::RunResults,
+    /// Drawings and measurements on the video, the clip's in/out points.
+    pub annotate: super::annotate::AnnotateState,
 }
 
 impl FeedbackState {
@@ -267,12 +269,13 @@ fn top_bar(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &PanelCtx) {
                 !busy && run.video.is_some(),
                 egui::Button::new("Export video clip"),
             )
+            .on_hover_text("the frames from in to out (I/O keys) with the velocity drawn on")
             .clicked()
         {
-            let dir = run.dir.clone();
-            let id = run.meta.run_id.clone();
+            let (dir, id) = (run.dir.clone(), run.meta.run_id.clone());
+            let (spec, mp4) = (fb.annotate.clip_spec(run), fb.annotate.mp4);
             fb.export = Some(Job::spawn("export video", &ctx, move || {
-                export::video_clip(&dir, &id, &out).map(|p| vec![p])
+                export::video_clip(&dir, &id, &out, spec, mp4)
             }));
         }
         if busy {
@@ -294,9 +297,13 @@ fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState, speed: 
                 fb.shown_frame = Some(shown);
                 let size = tex.size_vec2();
                 let w = avail.x.min((avail.y - 110.0).max(100.0) * size.x / size.y);
-                ui.add(
+                let img = ui.add(
                     egui::Image::new(&tex).fit_to_exact_size(egui::vec2(w, w * size.y / size.x)),
                 );
+                let px = egui::Rect::from_min_size(egui::Pos2::ZERO, size);
+                let to_screen = egui::emath::RectTransform::from_to(px, img.rect);
+                let t = fb.traces.cursor_s;
+                super::annotate::show(ui, &mut fb.annotate, run, &img, to_screen, t);
             } else {
                 ui.allocate_space(egui::vec2(avail.x, avail.x * 0.75));
             }

@@ -6,6 +6,7 @@
 //! another panel's state); the screenshot script is `walkthrough.rs`. The
 //! library below does the work (the rig thread drives `RunController`).
 
+pub mod annotate;
 pub mod app;
 pub mod athlete;
 pub mod body_form;

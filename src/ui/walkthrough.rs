@@ -204,10 +204,11 @@ pub fn step(app: &mut App) {
                 let out = app.settings.export_dir();
                 let dir = r.dir.clone();
                 let id = r.meta.run_id.clone();
+                let clip = app.feedback.annotate.clip_spec(r);
                 app.feedback.export = Some(Job::spawn("export", app.ctx(), move || {
                     let mut v = fig.export(&out)?;
                     v.extend(super::export::run_csv(&dir, &id, &out)?);
-                    v.push(super::export::video_clip(&dir, &id, &out)?);
+                    v.extend(super::export::video_clip(&dir, &id, &out, clip, false)?);
                     Ok(v)
                 }));
             }

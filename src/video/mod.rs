@@ -2,6 +2,7 @@
 //! de-interlacing, and the LED check on sync.
 
 pub mod avi;
+pub mod clip;
 pub mod led;
 pub mod live;
 pub mod tracking;
