@@ -6,7 +6,6 @@
 //! change; a damaged file is shown, not overwritten, until replaced.
 
 use super::rundata::RunData;
-use crate::body::Landmark;
 use crate::body::points::PointSeries;
 use crate::run::annotations::{
     Annotation, Annotations, Px, ScaleRef, Shape, Span, angle_deg, trajectory,
@@ -69,6 +68,8 @@ pub struct AnnotateState {
     pub error: Option<String>,
     /// MP4 as well as the AVI on clip export.
     pub mp4: bool,
+    /// Image pixels → screen, as last drawn.
+    pub to_screen: Option<RectTransform>,
 }
 
 impl Default for AnnotateState {
@@ -86,6 +87,7 @@ impl Default for AnnotateState {
             blocked: false,
             error: None,
             mp4: false,
+            to_screen: None,
         }
     }
 }
@@ -297,6 +299,7 @@ pub fn show(
     cursor_s: f64,
 ) {
     st.sync(run);
+    st.to_screen = Some(to_screen);
     let t = run.since_start_s(cursor_s);
     keys(ui, st, t);
     // Clicks only while a tool is on: otherwise the frame's own gestures
@@ -312,6 +315,7 @@ pub fn show(
     }
     paint(ui, st, run, image.rect, to_screen, cursor_s, t);
     tool_bar(ui, st, t);
+    measurements(ui, st, run, t);
 }
 
 fn to_pos(p: Px) -> Pos2 {
@@ -344,7 +348,7 @@ fn paint(
         && let Some(tr) = &st.tracks
     {
         let w = st.ann.trajectories.window_frames;
-        for l in crate::body::MARKED.iter().chain([&Landmark::Fingertip]) {
+        for l in crate::body::MARKED {
             for piece in trajectory(tr, l.index(), cursor_s, w) {
                 let pts: Vec<Pos2> = piece.iter().map(|&p| s(p)).collect();
                 painter.add(egui::Shape::line(pts, Stroke::new(1.5, TRACK_RGB)));
@@ -424,6 +428,31 @@ fn paint(
     for p in st.pending.iter().map(|&p| s(p)) {
         painter.circle_filled(p, 3.0, colour);
     }
+}
+
+/// The visible drawings' measurements as text (readable beside the frame,
+/// and by a screen reader).
+fn measurements(ui: &mut egui::Ui, st: &AnnotateState, run: &RunData, t: f64) {
+    let solve = run.results.as_ref().and_then(|r| r.px_per_m);
+    let scale = st.ann.px_per_m(solve);
+    ui.horizontal_wrapped(|ui| {
+        match (st.ann.scale.and_then(|s| s.px_per_m()), solve) {
+            (Some(s), _) => ui.weak(format!("scale {s:.1} px/m (reference line)")),
+            (None, Some(s)) => ui.weak(format!("scale {s:.1} px/m (the solve's)")),
+            (None, None) => ui.weak("no scale: lengths in pixels (set one with Scale)"),
+        };
+        for (i, it) in st.ann.items.iter().enumerate() {
+            if !it.visible_at(t) {
+                continue;
+            }
+            let kind = match it.shape {
+                Shape::Line { .. } => "line",
+                Shape::Angle { .. } => "angle",
+                Shape::Stopwatch { .. } => "stopwatch",
+            };
+            ui.label(format!("{kind} {}: {}", i + 1, it.measure_text(t, scale)));
+        }
+    });
 }
 
 fn tool_bar(ui: &mut egui::Ui, st: &mut AnnotateState, t: f64) {
@@ -573,11 +602,10 @@ fn tool_bar(ui: &mut egui::Ui, st: &mut AnnotateState, t: f64) {
         if st.blocked
             && ui
                 .button("Replace the damaged annotations file")
-                .on_hover_text("start with no drawings; the damaged file is overwritten")
+                .on_hover_text("saves the drawings made since over the damaged file")
                 .clicked()
         {
             st.blocked = false;
-            st.ann = Annotations::default();
             st.save();
         }
     }
