@@ -74,8 +74,9 @@ fn run_with_video(root: &Path) -> (PathBuf, Vec<f64>) {
 
 /// Columns of the strip where the cursor's yellow shows.
 fn cursor_columns(img: &RgbImage) -> Vec<usize> {
-    let (x0, y0, x1, y1) = Strip::rect(img.width, img.height);
-    let ymid = ((y0 + y1) / 2) as usize;
+    let (x0, _, x1, y1) = Strip::rect(img.width, img.height);
+    // Low in the band, under the text.
+    let ymid = (y1 - 3) as usize;
     (x0 as usize..x1 as usize)
         .filter(|&x| {
             let p = img.get(x, ymid);

@@ -411,7 +411,7 @@ fn paint(
                     Color32::YELLOW
                 };
                 painter.circle_stroke(p, 5.0, Stroke::new(1.5, c));
-                label(&painter, p, format!("⏱ {text}"), c);
+                label(&painter, p, text, c);
             }
         }
     }

@@ -159,6 +159,7 @@ pub fn burn_in(img: &mut RgbImage, strip: &Strip, t_s: f64) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, v)| {
             (a.min(*v), b.max(*v))
         });
+    let range = (lo.is_finite() && hi.is_finite()).then(|| format!("{lo:.2}–{hi:.2} m/s"));
     let pad = ((hi - lo) * 0.1).max(0.05);
     let (lo, hi) = (lo - pad, hi + pad);
     let text_h = ((y1 - y0) as f64 * 0.34).max(9.0);
@@ -177,10 +178,6 @@ pub fn burn_in(img: &mut RgbImage, strip: &Strip, t_s: f64) {
             .collect();
         let _ = root.draw(&PathElement::new(pts, TRACE_RGB.stroke_width(1)));
     }
-    let cx = strip.cursor_x(w, h, t_s);
-    let c = RGBColor(CURSOR_RGB[0], CURSOR_RGB[1], CURSOR_RGB[2]);
-    let cw = (w / 240).max(2) as i32;
-    let _ = root.draw(&Rectangle::new([(cx, y0), (cx + cw, y1)], c.filled()));
     let v = strip
         .v_at(t_s)
         .map_or("— m/s".to_string(), |v| format!("{v:.2} m/s"));
@@ -197,6 +194,23 @@ pub fn burn_in(img: &mut RgbImage, strip: &Strip, t_s: f64) {
         .clone()
         .shrink((x0 as u32, y0 as u32), ((x1 - x0) as u32, (y1 - y0) as u32));
     let _ = band.draw_text(&format!("{t_s:.2} s   {v}"), &style, (3, text_y));
+    // The trace's range, so its height reads as a figure.
+    if let Some(r) = range {
+        use plotters::style::text_anchor::{HPos, Pos, VPos};
+        let small = (FONT, text_h * 0.75)
+            .into_font()
+            .color(&RGBColor(180, 180, 180))
+            .pos(Pos::new(HPos::Right, VPos::Top));
+        let _ = band.draw_text(&r, &small, (x1 - x0 - 4, text_y));
+    }
+    let cx = strip.cursor_x(w, h, t_s);
+    let c = RGBColor(CURSOR_RGB[0], CURSOR_RGB[1], CURSOR_RGB[2]);
+    let cw = (w / 240).max(2) as i32;
+    // Last: the cursor stays visible over the text.
+    let _ = root.draw(&Rectangle::new(
+        [(cx - cw / 2, y0), (cx + cw / 2, y1)],
+        c.filled(),
+    ));
     let _ = root.present();
 }
 
