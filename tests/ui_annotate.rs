@@ -101,6 +101,29 @@ fn near(a: [f64; 2], b: [f32; 2]) -> bool {
     (a[0] - b[0] as f64).abs() < 1e-3 && (a[1] - b[1] as f64).abs() < 1e-3
 }
 
+/// A solve's points (metres, as `kinematics.csv` holds them) of markers
+/// at pixel u = 50 + 10·landmark + frame, v = 100, and its scale.
+fn solved_points(dir: &Path, px_per_m: f64) {
+    use poolside::body::{N_POINTS, PointSeries, Units};
+    let mut s = PointSeries::new(Units::Metres);
+    for f in 0..200 {
+        let mut p = [[0.0; 2]; N_POINTS];
+        for (i, q) in p.iter_mut().enumerate() {
+            *q = [
+                (50.0 + 10.0 * i as f64 + f as f64) / px_per_m,
+                -100.0 / px_per_m,
+            ];
+        }
+        s.push(100.0 + f as f64 * 0.02, p, [1.0; N_POINTS]);
+    }
+    std::fs::write(dir.join("kinematics.csv"), s.to_csv()).unwrap();
+    std::fs::write(
+        dir.join("results.json"),
+        format!(r#"{{"px_per_m": {px_per_m}}}"#),
+    )
+    .unwrap();
+}
+
 #[test]
 fn lines_and_angles_by_clicks_are_measured_saved_and_shown_again() {
     let root = common::scratch("ui-annotate");
@@ -110,6 +133,23 @@ fn lines_and_angles_by_clicks_are_measured_saved_and_shown_again() {
         h.query_by_label_contains("no scale: lengths in pixels")
             .is_some()
     );
+    assert!(h.state().feedback.annotate.tracks.is_none());
+    drop(h);
+    // With a solve: its scale, and the markers back in pixels.
+    solved_points(&dir, 30.0);
+    let mut h = open(&root, &dir);
+    assert!(
+        h.query_by_label_contains("scale 30.0 px/m (the solve's)")
+            .is_some()
+    );
+    let tracks = h.state().feedback.annotate.tracks.clone().unwrap();
+    let p = tracks.points[10][poolside::body::Landmark::Knee.index()];
+    assert!(
+        (p[0] - 80.0).abs() < 1e-3 && (p[1] - 100.0).abs() < 1e-3,
+        "{p:?}"
+    );
+    click(&mut h, "Trajectories");
+    assert!(Annotations::read(&dir).unwrap().trajectories.shown);
     // A line of 120 px: (40, 60) → (160, 60).
     click(&mut h, "Line");
     assert_eq!(h.state().feedback.annotate.tool, Tool::Line);
@@ -127,7 +167,7 @@ fn lines_and_angles_by_clicks_are_measured_saved_and_shown_again() {
     );
     h.step();
     assert!(
-        h.query_by_label("line 1: 120.0 px").is_some(),
+        h.query_by_label("line 1: 120.0 px (4.000 m)").is_some(),
         "no line label"
     );
     // An angle: one end (200, 100), the vertex (150, 100), the other end
