@@ -128,7 +128,7 @@ fn solved_points(dir: &Path, px_per_m: f64) {
 fn lines_and_angles_by_clicks_are_measured_saved_and_shown_again() {
     let root = common::scratch("ui-annotate");
     let dir = run_with_video(&root);
-    let mut h = open(&root, &dir);
+    let h = open(&root, &dir);
     assert!(
         h.query_by_label_contains("no scale: lengths in pixels")
             .is_some()
