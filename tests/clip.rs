@@ -292,3 +292,46 @@ fn the_command_line_exports_the_saved_in_out() {
     assert!(stdout.contains("R-clip_clip_0.00-0.20s.avi"), "{stdout}");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn the_drawings_saved_with_the_run_are_on_the_clip() {
+    use poolside::run::annotations::{Annotation, Annotations, Shape, Span};
+    let root = common::scratch("clip-drawings");
+    let (dir, _) = run_with_video(&root);
+    let line = |y: f64, span: Option<Span>| Annotation {
+        shape: Shape::Line {
+            a: [20.0, y],
+            b: [140.0, y],
+        },
+        span,
+    };
+    // One always shown, one only at 5–6 s (outside the clip).
+    let ann = Annotations {
+        items: vec![
+            line(30.0, None),
+            line(
+                60.0,
+                Some(Span {
+                    from_s: 5.0,
+                    to_s: 6.0,
+                }),
+            ),
+        ],
+        ..Default::default()
+    };
+    ann.write(&dir).unwrap();
+    let clip = write_clip(&dir, &root.join("d.avi"), &ClipSpec::new(1.0, 2.0)).unwrap();
+    let img = AviReader::open(&clip.avi).unwrap().decode(0).unwrap();
+    let i = clip.source_frames.0 as i32;
+    // The line's magenta (255, 60, 200) where it runs (x 100: clear of its
+    // label at the middle); JPEG keeps a 2 px line within ~60 levels.
+    let p = img.get(110, 30);
+    assert!(p[0] > 170 && p[1] < 140 && p[2] > 120, "line pixel {p:?}");
+    // The other is not drawn: the source frame there (red = its index).
+    let q = img.get(110, 60);
+    assert!(
+        (q[0] as i32 - i).abs() <= 6 && (q[1] as i32 - 40).abs() <= 6,
+        "{q:?}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

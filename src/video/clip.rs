@@ -2,13 +2,16 @@
 //! between the in and out points (time from the run's start), each
 //! re-encoded as MJPEG with a strip along the bottom that plots the
 //! velocity over the clip, a cursor at the frame's time, the time from the
-//! run's start and the velocity figure. Written through our AVI writer
-//! (every player and ffmpeg open it), with a frame list beside it; MP4 by
-//! handing the AVI to ffmpeg when it is installed.
+//! run's start and the velocity figure; the drawings saved with the run
+//! (`run::annotations`) are drawn as the feedback screen shows them.
+//! Written through our AVI writer (every player and ffmpeg open it), with a
+//! frame list beside it; MP4 by handing the AVI to ffmpeg when it is
+//! installed.
 
 use super::avi::{AviError, AviReader, AviWriter};
 use crate::files::StoreError;
 use crate::protocol::image::RgbImage;
+use crate::run::annotations::{Annotation, Annotations, Shape};
 use crate::run::layout::{SIGNALS_FILE, VIDEO_FILE, VIDEO_FRAMES_FILE};
 use crate::run::store::{RunMeta, Signals, read_frame_list};
 use plotters::prelude::*;
@@ -214,6 +217,91 @@ pub fn burn_in(img: &mut RgbImage, strip: &Strip, t_s: f64) {
     let _ = root.present();
 }
 
+/// The run's drawings (`annotations.json`) and the scale for their lengths.
+#[derive(Debug, Clone, Default)]
+pub struct Drawings {
+    pub items: Vec<Annotation>,
+    pub px_per_m: Option<f64>,
+}
+
+impl Drawings {
+    pub fn of_run(run_dir: &Path) -> Self {
+        let ann = Annotations::read(run_dir).unwrap_or_default();
+        let solve = crate::run::results::Results::read(run_dir)
+            .ok()
+            .and_then(|r| r.px_per_m);
+        Self {
+            px_per_m: ann.px_per_m(solve),
+            items: ann.items,
+        }
+    }
+}
+
+const LINE_RGB: RGBColor = RGBColor(255, 60, 200);
+const ANGLE_RGB: RGBColor = RGBColor(80, 255, 120);
+
+/// Draws the drawings visible at `t_s` (time from the run's start) as the
+/// feedback screen shows them: lines, angles, stopwatches with their
+/// measurements.
+pub fn burn_drawings(img: &mut RgbImage, d: &Drawings, t_s: f64) {
+    use plotters::style::text_anchor::{HPos, Pos, VPos};
+    let visible: Vec<&Annotation> = d.items.iter().filter(|a| a.visible_at(t_s)).collect();
+    if visible.is_empty() {
+        return;
+    }
+    register_font();
+    let (w, h) = (img.width, img.height);
+    let root = BitMapBackend::with_buffer(&mut img.data, (w as u32, h as u32)).into_drawing_area();
+    let px = |p: [f64; 2]| (p[0].round() as i32, p[1].round() as i32);
+    let size = (h as f64 / 28.0).max(9.0);
+    let label = |at: (i32, i32), text: &str, c: RGBColor| {
+        let style = (FONT, size)
+            .into_font()
+            .color(&c)
+            .pos(Pos::new(HPos::Left, VPos::Top));
+        let (tw, th) = root.estimate_text_size(text, &style).unwrap_or((0, 0));
+        let (x, y) = (at.0 + 6, at.1 - size as i32 - 6);
+        let _ = root.draw(&Rectangle::new(
+            [(x - 2, y - 2), (x + tw as i32 + 2, y + th as i32 + 2)],
+            RGBAColor(0, 0, 0, 0.65).filled(),
+        ));
+        let _ = root.draw_text(text, &style, (x, y + (size * 0.3) as i32));
+    };
+    let stroke = (h / 240).max(2) as u32;
+    for a in visible {
+        let text = a.measure_text(t_s, d.px_per_m);
+        match a.shape {
+            Shape::Line { a: p, b: q } => {
+                let (p, q) = (px(p), px(q));
+                let _ = root.draw(&PathElement::new(vec![p, q], LINE_RGB.stroke_width(stroke)));
+                for e in [p, q] {
+                    let _ = root.draw(&Circle::new(e, 3, LINE_RGB.filled()));
+                }
+                label(((p.0 + q.0) / 2, (p.1 + q.1) / 2), &text, LINE_RGB);
+            }
+            Shape::Angle { a: p, vertex, b: q } => {
+                let (p, v, q) = (px(p), px(vertex), px(q));
+                let _ = root.draw(&PathElement::new(
+                    vec![p, v, q],
+                    ANGLE_RGB.stroke_width(stroke),
+                ));
+                label(v, &text, ANGLE_RGB);
+            }
+            Shape::Stopwatch { at, stop_s, .. } => {
+                let c = if stop_s.is_some() {
+                    WHITE
+                } else {
+                    RGBColor(255, 255, 0)
+                };
+                let p = px(at);
+                let _ = root.draw(&Circle::new(p, 5, c.stroke_width(2)));
+                label(p, &text, c);
+            }
+        }
+    }
+    let _ = root.present();
+}
+
 /// The frames of the run's video with their times from the run's start.
 fn frame_times(run_dir: &Path, meta: &RunMeta, start_s: f64) -> Result<Vec<f64>, ClipError> {
     let list = read_frame_list(&run_dir.join(VIDEO_FRAMES_FILE))?;
@@ -261,6 +349,9 @@ pub fn write_clip(run_dir: &Path, avi: &Path, spec: &ClipSpec) -> Result<Clip, C
             last_s: times.get(n.saturating_sub(1)).copied().unwrap_or(f64::NAN),
         });
     };
+    // The drawings saved with the run go on the clip too; a damaged file
+    // is the feedback screen's to report, not a reason to refuse a clip.
+    let drawings = Drawings::of_run(run_dir);
     let strip = Strip {
         from_s: spec.in_s,
         to_s: spec.out_s,
@@ -278,6 +369,7 @@ pub fn write_clip(run_dir: &Path, avi: &Path, spec: &ClipSpec) -> Result<Clip, C
     for (k, &i) in picked.iter().enumerate() {
         let mut img = reader.decode(i).map_err(ClipError::Frame)?;
         burn_in(&mut img, &strip, times[i]);
+        burn_drawings(&mut img, &drawings, times[i]);
         let jpeg = img
             .encode_jpeg(spec.jpeg_quality)
             .map_err(|e| ClipError::Frame(format!("frame {i}: {e}")))?;
@@ -374,6 +466,9 @@ mod tests {
         let mut img = RgbImage::new(w, h);
         img.data.fill(200);
         let src = img.clone();
+        // The drawings saved with the run go on the clip too; a damaged file
+        // is the feedback screen's to report, not a reason to refuse a clip.
+        let drawings = Drawings::of_run(run_dir);
         let strip = Strip {
             from_s: 1.0,
             to_s: 3.0,
