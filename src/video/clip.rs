@@ -466,9 +466,6 @@ mod tests {
         let mut img = RgbImage::new(w, h);
         img.data.fill(200);
         let src = img.clone();
-        // The drawings saved with the run go on the clip too; a damaged file
-        // is the feedback screen's to report, not a reason to refuse a clip.
-        let drawings = Drawings::of_run(run_dir);
         let strip = Strip {
             from_s: 1.0,
             to_s: 3.0,
