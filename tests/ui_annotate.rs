@@ -216,6 +216,21 @@ fn lines_and_angles_by_clicks_are_measured_saved_and_shown_again() {
     h.step();
     h.step();
     assert!(h.query_by_label("clip 2.00–3.25 s (1.25 s)").is_some());
+    // Export video clip writes only those frames (times from the run's
+    // start; frames are 20 ms apart, so the edges are not in doubt).
+    click(&mut h, "Export video clip");
+    wait(&mut h, "the clip", 30.0, |a| a.feedback.export.is_none());
+    let msg = h.state().feedback.export_msg.clone().unwrap_or_default();
+    let avi = root.join("exports").join("R-ann_clip_2.00-3.25s.avi");
+    assert!(msg.contains(avi.to_str().unwrap()), "{msg}");
+    let frame_t = h.state().feedback.run.as_ref().unwrap().frame_t.clone();
+    let want = frame_t
+        .iter()
+        .filter(|&&t| (2.0 - 1e-6..=3.25 + 1e-6).contains(&(t - 100.0)))
+        .count();
+    assert_eq!(want, 63);
+    let r = poolside::video::avi::AviReader::open(&avi).unwrap();
+    assert_eq!(r.frame_count(), want);
     // Delete takes the drawing clicked on.
     click(&mut h, "Delete");
     click_image(&mut h, [281.0, 31.0]);

@@ -226,10 +226,15 @@ impl AnnotateState {
         self.save();
     }
 
-    /// The clip to export: in → out, or the whole run (times from start).
+    /// The clip to export: in → out, or the whole video (times from the
+    /// run's start; the first frames can precede it by the sync offset).
     pub fn clip_spec(&self, run: &RunData) -> crate::video::clip::ClipSpec {
         let (a, b) = run.t_range();
-        let (i, o) = self.ann.in_out().unwrap_or((0.0, b - a));
+        let whole = match (run.frame_t.first(), run.frame_t.last()) {
+            (Some(&f), Some(&l)) => (run.since_start_s(f.min(a)), run.since_start_s(l.max(b))),
+            _ => (0.0, b - a),
+        };
+        let (i, o) = self.ann.in_out().unwrap_or(whole);
         crate::video::clip::ClipSpec::new(i, o)
     }
 
