@@ -61,6 +61,8 @@ pub struct FeedbackState {
     pub error: Option<String>,
     /// The solver's results of the open run.
     pub results: super::solver::RunResults,
+    /// Drawings and measurements on the video, the clip's in/out points.
+    pub annotate: super::annotate::AnnotateState,
 }
 
 impl FeedbackState {
@@ -232,12 +234,13 @@ fn top_bar(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &PanelCtx) {
                 !busy && run.video.is_some(),
                 egui::Button::new("Export video clip"),
             )
+            .on_hover_text("the frames from in to out (I/O keys) with the velocity drawn on")
             .clicked()
         {
-            let dir = run.dir.clone();
-            let id = run.meta.run_id.clone();
+            let (dir, id) = (run.dir.clone(), run.meta.run_id.clone());
+            let (spec, mp4) = (fb.annotate.clip_spec(run), fb.annotate.mp4);
             fb.export = Some(Job::spawn("export video", &ctx, move || {
-                export::video_clip(&dir, &id, &out).map(|p| vec![p])
+                export::video_clip(&dir, &id, &out, spec, mp4)
             }));
         }
         if busy {
@@ -275,7 +278,14 @@ fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState) {
                     &format!("video frame {shown}"),
                 );
                 fb.video_transform = drawn.as_ref().map(|d| d.transform);
-                fb.video_rect = drawn.map(|d| d.rect);
+                fb.video_rect = drawn.as_ref().map(|d| d.rect);
+                // A drawing tool takes the left click; the zoom keeps the
+                // wheel and the other buttons' drags.
+                fb.video_drag_taken = fb.annotate.tool != super::annotate::Tool::Off;
+                if let Some(d) = drawn {
+                    let t = fb.traces.cursor_s;
+                    super::annotate::show(ui, &mut fb.annotate, run, &d.response, d.transform, t);
+                }
             } else {
                 ui.allocate_space(egui::vec2(avail.x, avail.x * 0.75));
             }
