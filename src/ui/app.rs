@@ -622,6 +622,9 @@ impl App {
         };
         let feed = athlete::AthleteFeed {
             athlete_id: &self.settings.athlete_id,
+            run_state: self.run_state,
+            countdown_until: self.countdown_until,
+            recording_since: self.recording_since,
             live_trace: &self.operator.live,
             last_run: self.last_run_data.as_ref(),
             review,
