@@ -9,6 +9,7 @@ use super::operator::LiveTrace;
 use super::rundata::RunData;
 use super::solver::ResultSeries;
 use super::traces::{THRUST_COLOR, VELOCITY_COLOR};
+use super::trends::mean_velocity;
 use crate::model::quality::Verdict;
 use crate::run::results::{Figure, NOT_SHOWN, Results};
 use crate::run::state::RunState;
@@ -90,15 +91,6 @@ impl Tile {
             color: None,
         }
     }
-}
-
-/// The run's mean velocity as every screen names it: the saved mean
-/// window's where there is one, else the whole run's.
-pub fn mean_velocity(run: &crate::run::store::RunMeta) -> Option<f64> {
-    run.mean_window
-        .as_ref()
-        .and_then(|w| w.mean_velocity_m_s)
-        .or(run.summary.mean_velocity_m_s)
 }
 
 /// A solver figure's tile: the athlete never sees an invalid figure, only

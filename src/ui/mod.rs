@@ -24,6 +24,7 @@ pub mod settings;
 pub mod solver;
 pub mod timing;
 pub mod traces;
+pub mod trends;
 pub mod verdict;
 pub mod walkthrough;
 
