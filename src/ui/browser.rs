@@ -544,6 +544,23 @@ pub fn show(ui: &mut egui::Ui, b: &mut BrowserState, cx: &mut PanelCtx) {
     }
 }
 
+/// A small triangle after the sorted column's header: up for ascending,
+/// down for descending (the default font has no arrow glyphs).
+fn sort_mark(ui: &mut egui::Ui, descending: bool) {
+    let (r, _) = ui.allocate_exact_size(egui::vec2(10.0, 10.0), egui::Sense::hover());
+    let (c, h) = (r.center(), 4.0);
+    let (tip, base) = if descending { (h, -h) } else { (-h, h) };
+    ui.painter().add(egui::Shape::convex_polygon(
+        vec![
+            c + egui::vec2(0.0, tip),
+            c + egui::vec2(h, base),
+            c + egui::vec2(-h, base),
+        ],
+        ui.visuals().strong_text_color(),
+        egui::Stroke::NONE,
+    ));
+}
+
 /// The runs table: a header button per column (a click sorts by it, again
 /// the other way), then the rows.
 fn table(ui: &mut egui::Ui, b: &mut BrowserState, rows: &[usize], open: &mut Option<PathBuf>) {
@@ -556,17 +573,17 @@ fn table(ui: &mut egui::Ui, b: &mut BrowserState, rows: &[usize], open: &mut Opt
                 ui.label("");
                 for &c in cols {
                     let on = b.sort.column == c;
-                    let arrow = match (on, b.sort.descending) {
-                        (false, _) => "",
-                        (true, false) => " ⏶",
-                        (true, true) => " ⏷",
-                    };
                     let r = ui
-                        .selectable_label(
-                            on,
-                            egui::RichText::new(format!("{}{arrow}", c.header())).strong(),
-                        )
-                        .on_hover_text("sort by this column (again: the other way)");
+                        .horizontal(|ui| {
+                            let r = ui
+                                .selectable_label(on, egui::RichText::new(c.header()).strong())
+                                .on_hover_text("sort by this column (again: the other way)");
+                            if on {
+                                sort_mark(ui, b.sort.descending);
+                            }
+                            r
+                        })
+                        .inner;
                     if r.clicked() {
                         b.sort = b.sort.clicked(c);
                     }
@@ -696,7 +713,11 @@ mod tests {
         let by_verdict = Sort::default().clicked(Column::Verdict);
         assert_eq!(numbers(&e, &rows(&e, &all, by_verdict)), [1, 3, 4, 2]);
         let by_text = Sort::default().clicked(Column::Description);
-        assert_eq!(numbers(&e, &rows(&e, &all, by_text)), [4, 2, 3, 1], "any case");
+        assert_eq!(
+            numbers(&e, &rows(&e, &all, by_text)),
+            [4, 2, 3, 1],
+            "any case"
+        );
     }
 
     #[test]
