@@ -272,8 +272,10 @@ fn digits_are_120_px_tall_at_1920x1080_and_the_tiles_apart() {
 #[test]
 fn tiles_stay_large_and_apart_at_1280x800() {
     let (ink, _) = check_tiles(egui::vec2(1280.0, 800.0));
-    // Scaled with the window (1280/1920 of the width): two thirds of 120.
-    assert!(ink >= 80.0, "digits {ink} px tall");
+    // Scaled with the window's width (1280/1920 of 120 px = 80), less a
+    // tenth for the margins and gaps, which do not scale: 72 px (19 mm on
+    // a 15.6-inch 1280×800 laptop, read from nearer than 3 m).
+    assert!(ink >= 72.0, "digits {ink} px tall");
 }
 
 #[test]

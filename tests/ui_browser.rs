@@ -38,7 +38,7 @@ const RUNS: [Run; 5] = [
         athlete: "A1",
         number: 2,
         minute: 20,
-        description: "T2 dolphin",
+        description: "T2 dolphin easy",
         velocity: 1.81,
         thrust: Some((48.5, Verdict::Valid)),
     },
@@ -56,7 +56,7 @@ const RUNS: [Run; 5] = [
         athlete: "B2",
         number: 3,
         minute: 30,
-        description: "T2 dolphin",
+        description: "T2 dolphin max",
         velocity: 1.95,
         thrust: Some((62.75, Verdict::Invalid)),
     },
@@ -65,7 +65,7 @@ const RUNS: [Run; 5] = [
         athlete: "A1",
         number: 1,
         minute: 0,
-        description: "T2 dolphin",
+        description: "T2 dolphin race",
         velocity: 1.88,
         thrust: Some((53.0, Verdict::Valid)),
     },
@@ -150,14 +150,14 @@ fn browser(root: &Path) -> Harness<'static, App> {
     h
 }
 
-/// The listed runs, top to bottom (by their name's row on screen).
+/// The listed runs, top to bottom (by their description's row on
+/// screen: each run's is its own).
 fn listed(h: &Harness<'static, App>) -> Vec<String> {
     let mut v: Vec<(f32, String)> = RUNS
         .iter()
         .filter_map(|r| {
-            let id = run_id(r);
-            let y = h.query_by_label(&id)?.rect().center().y;
-            Some((y, id))
+            let y = h.query_by_label(r.description)?.rect().center().y;
+            Some((y, run_id(r)))
         })
         .collect();
     v.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -178,10 +178,10 @@ fn results_columns_and_a_click_on_a_header_sorts() {
     let mut h = browser(&root);
     for c in [
         "verdict",
-        "mean velocity (m/s)",
-        "mean thrust (N)",
-        "efficiency η_P (%)",
-        "kick frequency (Hz)",
+        "mean v (m/s)",
+        "thrust (N)",
+        "η_P (%)",
+        "kick f (Hz)",
     ] {
         // The headers are buttons (a click sorts).
         let header = h.query_by_role_and_label(egui::accesskit::Role::Button, c);
@@ -207,7 +207,7 @@ fn results_columns_and_a_click_on_a_header_sorts() {
     newest.reverse();
     assert_eq!(listed(&h), newest);
     // Mean thrust, ascending; the runs without one (unsolved, invalid) last.
-    h.get_by_label("mean thrust (N)").click();
+    h.get_by_label("thrust (N)").click();
     h.run_steps(2);
     let thrust = |r: &Run| match r.thrust {
         Some((t, Verdict::Valid)) => t,
@@ -217,13 +217,13 @@ fn results_columns_and_a_click_on_a_header_sorts() {
     assert_eq!(up[..3], ids_by(thrust, |r| thrust(r).is_finite())[..]);
     assert_eq!(up.len(), RUNS.len());
     // Again: descending.
-    h.get_by_label("mean thrust (N)").click();
+    h.get_by_label("thrust (N)").click();
     h.run_steps(2);
     let mut down = ids_by(thrust, |r| thrust(r).is_finite());
     down.reverse();
     assert_eq!(listed(&h)[..3], down[..]);
     // Mean velocity, ascending.
-    h.get_by_label("mean velocity (m/s)").click();
+    h.get_by_label("mean v (m/s)").click();
     h.run_steps(2);
     assert_eq!(listed(&h), ids_by(|r| r.velocity, |_| true));
     drop(h);

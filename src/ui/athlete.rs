@@ -218,12 +218,16 @@ pub fn fit_tiles(area: Vec2, widths_em: &[f32], labels_em: &[f32], row_em: f32) 
             .clamp(12.0, 48.0);
         let value_h = tile.y - label_size * row_em - 2.0 * GAP;
         let by_h = value_h / row_em;
-        let by_w = (tile.x - 2.0 * GAP) / widest;
+        // A twentieth of the width kept clear, so neighbours' digits stay apart.
+        let by_w = 0.95 * (tile.x - 2.0 * GAP) / widest;
         let value_size = by_h.min(by_w).max(8.0);
+        // No taller than the label and the value need: the rest goes to
+        // the video and the trace.
+        let need = (label_size + value_size) * row_em + 2.0 * GAP + 4.0;
         let l = TileLayout {
             cols,
             rows,
-            tile,
+            tile: Vec2::new(tile.x, tile.y.min(need)),
             value_size,
             label_size,
         };
@@ -518,7 +522,10 @@ mod tests {
         assert_eq!(tall.cols, 1, "a narrow, tall area stacks the tiles");
         for l in [wide, tall] {
             // The value and the label fit the tile in both directions.
-            assert!(l.value_size * 2.0 <= l.tile.x - 2.0 * GAP + 1e-3, "{l:?}");
+            assert!(
+                l.value_size * 2.0 <= 0.95 * (l.tile.x - 2.0 * GAP) + 1e-3,
+                "{l:?}"
+            );
             assert!(l.label_size * 3.0 <= l.tile.x - 2.0 * GAP + 1e-3, "{l:?}");
             assert!(
                 (l.value_size + l.label_size) * 1.2 <= l.tile.y - 2.0 * GAP + 1e-3,

@@ -137,10 +137,10 @@ impl Column {
             Column::Description => "description".into(),
             Column::Duration => "duration (s)".into(),
             Column::Distance => "distance (m)".into(),
-            Column::Sync => "sync".into(),
+            Column::Sync => "sync verified".into(),
             Column::Status => "status".into(),
             Column::Verdict => "verdict".into(),
-            Column::Figure(h) => h.header(),
+            Column::Figure(h) => h.short_header().into(),
         }
     }
 }
@@ -598,7 +598,18 @@ fn table(ui: &mut egui::Ui, b: &mut BrowserState, rows: &[usize], open: &mut Opt
                         .on_hover_text(&e.meta.created_wall);
                     ui.label(&e.session);
                     let sel = b.selected.as_ref() == Some(&e.dir);
-                    if ui.selectable_label(sel, &e.meta.run_id).clicked() {
+                    // The number (the folder's long name, which repeats the
+                    // date and the athlete, on hover).
+                    let name = if e.meta.number > 0 {
+                        e.meta.number.to_string()
+                    } else {
+                        e.meta.run_id.clone()
+                    };
+                    if ui
+                        .selectable_label(sel, name)
+                        .on_hover_text(&e.meta.run_id)
+                        .clicked()
+                    {
                         b.selected = Some(e.dir.clone());
                         b.comments = e.meta.comments.clone();
                     }
@@ -613,11 +624,7 @@ fn table(ui: &mut egui::Ui, b: &mut BrowserState, rows: &[usize], open: &mut Opt
                             .map(|v| format!("{v:.2}"))
                             .unwrap_or_else(|| "–".into()),
                     );
-                    ui.label(if e.meta.sync.verified {
-                        "verified"
-                    } else {
-                        "not verified"
-                    });
+                    ui.label(if e.meta.sync.verified { "yes" } else { "no" });
                     ui.label(format!("{:?}", e.meta.status).to_lowercase());
                     match &e.results {
                         Some(r) => {

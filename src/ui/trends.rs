@@ -103,7 +103,17 @@ impl Headline {
         }
     }
 
-    /// "mean velocity (m/s)": a column header and an axis label.
+    /// "mean v (m/s)": the runs table's narrow header.
+    pub fn short_header(self) -> &'static str {
+        match self {
+            Headline::MeanVelocity => "mean v (m/s)",
+            Headline::MeanThrust => "thrust (N)",
+            Headline::Efficiency => "η_P (%)",
+            Headline::KickFrequency => "kick f (Hz)",
+        }
+    }
+
+    /// "mean velocity (m/s)": an axis label and the trend's chooser.
     pub fn header(self) -> String {
         format!("{} ({})", self.label(), self.unit())
     }
