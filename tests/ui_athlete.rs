@@ -75,7 +75,7 @@ fn solved() -> Results {
     Results {
         kick_frequency_hz: Some(2.05),
         mean_thrust_n: Some(41.7),
-        propulsive_efficiency: Some(0.318),
+        propulsive_efficiency: Some(0.294),
         quality: Quality::from_checks(Vec::new()),
         ..Default::default()
     }
@@ -171,7 +171,7 @@ fn expected(run: &RunData) -> Vec<(&'static str, String, &'static str)> {
         ("distance", format!("{:.1}", s.distance_m.unwrap()), "m"),
         ("kick frequency", "2.05".into(), "Hz"),
         ("mean thrust", "41.7".into(), "N"),
-        ("efficiency η_P", "31.8".into(), "%"),
+        ("efficiency η_P", "29.4".into(), "%"),
     ]
 }
 
