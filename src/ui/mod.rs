@@ -27,6 +27,7 @@ pub mod settings;
 pub mod solver;
 pub mod timing;
 pub mod traces;
+pub mod trends;
 pub mod verdict;
 pub mod video_controls;
 pub mod video_view;
