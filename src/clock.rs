@@ -135,6 +135,117 @@ impl std::fmt::Display for ClockFitReport {
     }
 }
 
+impl ClockFitReport {
+    /// The fit's grade under `limits`, with the reason.
+    pub fn grade(&self, limits: &FitLimits) -> (Grade, String) {
+        limits.judge(self.residual_rms_s, self.residual_max_s)
+    }
+}
+
+/// How a timing figure compares with its stated limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Grade {
+    Ok,
+    Warn,
+    Bad,
+}
+
+impl Grade {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Grade::Ok => "ok",
+            Grade::Warn => "warn",
+            Grade::Bad => "bad",
+        }
+    }
+}
+
+/// Samples the DAQ box holds for a host that reads late (the Pico board's
+/// queue, hardware/daq/PROTOCOL.md §8); beyond it the box drops samples.
+pub const DAQ_DEVICE_BUFFER_SAMPLES: f64 = 512.0;
+
+/// The limits a clock fit's arrival delays are judged by, from the
+/// instruments. The fit follows the lower envelope of the arrivals, so the
+/// delays do not enter the timestamps; they tell how the link keeps up.
+/// - RMS delay: ok within a quarter of a camera frame (5 ms at 50 fps, the
+///   tolerance the LED check allows its edges), warn up to one frame
+///   (20 ms: the envelope then rests on few packets), bad beyond.
+/// - Largest delay: ok within a tenth of the DAQ box's buffer (51 ms at
+///   1 kHz), warn up to half of it (256 ms: the next such stall, a little
+///   longer, loses samples), bad beyond.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitLimits {
+    pub rms_ok_s: f64,
+    pub rms_warn_s: f64,
+    pub max_ok_s: f64,
+    pub max_warn_s: f64,
+}
+
+impl FitLimits {
+    /// The limits for a DAQ sampling at `daq_rate_hz` beside a camera at
+    /// `camera_fps` (50 fps when unknown or not finite).
+    pub fn for_instruments(daq_rate_hz: f64, camera_fps: f64) -> Self {
+        let frame_s = 1.0 / if camera_fps.is_finite() && camera_fps > 1.0 { camera_fps } else { 50.0 };
+        let rate = if daq_rate_hz.is_finite() && daq_rate_hz > 1.0 { daq_rate_hz } else { 1000.0 };
+        let buffer_s = DAQ_DEVICE_BUFFER_SAMPLES / rate;
+        Self {
+            rms_ok_s: 0.25 * frame_s,
+            rms_warn_s: frame_s,
+            max_ok_s: 0.1 * buffer_s,
+            max_warn_s: 0.5 * buffer_s,
+        }
+    }
+
+    /// The grade of an RMS delay, seconds (not finite: bad).
+    pub fn rms(&self, rms_s: f64) -> Grade {
+        grade(rms_s, self.rms_ok_s, self.rms_warn_s)
+    }
+
+    /// The grade of a largest delay, seconds (not finite: bad).
+    pub fn max(&self, max_s: f64) -> Grade {
+        grade(max_s, self.max_ok_s, self.max_warn_s)
+    }
+
+    /// The worse of the two grades, with a sentence saying why.
+    pub fn judge(&self, rms_s: f64, max_s: f64) -> (Grade, String) {
+        let (r, m) = (self.rms(rms_s), self.max(max_s));
+        let g = r.max(m);
+        let why = match g {
+            Grade::Ok => format!(
+                "within the limits (rms ≤ {:.0} ms, max ≤ {:.0} ms)",
+                self.rms_ok_s * 1e3,
+                self.max_ok_s * 1e3
+            ),
+            _ if m >= r => format!(
+                "largest delay {:.0} ms over {:.0} ms: the host reads the DAQ late (the box holds {:.0} ms; beyond it samples are lost)",
+                max_s * 1e3,
+                (if m == Grade::Bad { self.max_warn_s } else { self.max_ok_s }) * 1e3,
+                self.max_warn_s * 2e3
+            ),
+            _ => format!(
+                "delay rms {:.1} ms over {:.0} ms: the link batches or stalls (a camera frame is {:.0} ms)",
+                rms_s * 1e3,
+                (if r == Grade::Bad { self.rms_warn_s } else { self.rms_ok_s }) * 1e3,
+                self.rms_warn_s * 1e3
+            ),
+        };
+        (g, why)
+    }
+}
+
+/// Ok up to `ok`, warn up to `warn`, else (or not finite) bad.
+pub fn grade(x: f64, ok: f64, warn: f64) -> Grade {
+    if !x.is_finite() {
+        Grade::Bad
+    } else if x <= ok {
+        Grade::Ok
+    } else if x <= warn {
+        Grade::Warn
+    } else {
+        Grade::Bad
+    }
+}
+
 /// Online fit of a device clock to session time from packet arrivals.
 ///
 /// A packet can arrive late (USB scheduling, the OS, a busy reader) but never
@@ -328,6 +439,27 @@ impl ClockFit {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The limits at 1 kHz and 50 fps, and the figures: a fit whose
+    /// largest delay is 350–806 ms is bad, the demo's 2.2 ms rms / 13 ms
+    /// max is ok.
+    #[test]
+    fn fit_limits_from_the_instruments() {
+        let l = FitLimits::for_instruments(1000.0, 50.0);
+        assert!((l.rms_ok_s - 0.005).abs() < 1e-12 && (l.rms_warn_s - 0.020).abs() < 1e-12);
+        assert!((l.max_ok_s - 0.0512).abs() < 1e-12 && (l.max_warn_s - 0.256).abs() < 1e-12);
+        for max in [0.350, 0.806] {
+            let (g, why) = l.judge(0.002, max);
+            assert_eq!(g, Grade::Bad, "{why}");
+            assert!(why.contains("largest delay"), "{why}");
+        }
+        assert_eq!(l.judge(0.0022, 0.013).0, Grade::Ok);
+        assert_eq!(l.judge(0.008, 0.013).0, Grade::Warn);
+        assert_eq!(l.judge(0.030, 0.013).0, Grade::Bad);
+        assert_eq!(l.judge(f64::NAN, 0.0).0, Grade::Bad);
+        // Unknown instruments fall back to 1 kHz and 50 fps.
+        assert_eq!(FitLimits::for_instruments(0.0, f64::NAN), l);
+    }
     use crate::rng::Rng;
 
     #[test]

@@ -335,8 +335,9 @@ fn overlay_of_three_runs_names_the_first_to_15_m() {
     let (t_fast, t_mid) = (r[0].1.unwrap(), r[1].1.unwrap());
     assert!((t_fast - 7.5).abs() < 0.1, "{t_fast}");
     assert!((t_mid - 15.0 / 1.8).abs() < 0.1, "{t_mid}");
+    // The screen names runs by athlete and description (run.json's "v 2").
     let verdict = format!(
-        "R-fast reaches 15 m first ({t_fast:.3} s), {:.3} s ahead of R-mid",
+        "A1 · v 2 reaches 15 m first ({t_fast:.3} s), {:.3} s ahead of A1 · v 1.8",
         t_mid - t_fast
     );
     assert!(h.query_by_label(&verdict).is_some(), "no label {verdict}");

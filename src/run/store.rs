@@ -396,15 +396,46 @@ pub fn run_date(date: chrono::NaiveDate) -> String {
     )
 }
 
-/// Athlete IDs go into folder names: keep them to safe characters.
+/// Athlete IDs go into folder names: keep them to safe characters. The
+/// one rule for every place that takes an ID (the operator's field as it
+/// is typed, Arm, Trigger, `poolside record`, the run folder); the message
+/// says what to change.
 pub fn validate_athlete_id(id: &str) -> Result<(), StoreError> {
-    if id.is_empty() || id.len() > 32 || !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-')
-    {
-        return Err(StoreError::Invalid(format!(
-            "athlete ID '{id}' must be 1–32 letters, digits or '-'"
-        )));
+    const RULE: &str = "1–32 letters, digits or '-'";
+    let why = if id.is_empty() {
+        "is empty".to_string()
+    } else if id.chars().count() > 32 {
+        format!("has {} characters", id.chars().count())
+    } else if let Some(c) = id.chars().find(|c| !(c.is_ascii_alphanumeric() || *c == '-')) {
+        let name = match c {
+            ' ' => "a space".to_string(),
+            c if c.is_control() => "a control character".to_string(),
+            c => format!("'{c}'"),
+        };
+        format!("contains {name}")
+    } else {
+        return Ok(());
+    };
+    Err(StoreError::Invalid(format!(
+        "athlete ID '{}' {why}: use {RULE} (e.g. '{}')",
+        crate::text::excerpt(id, 40),
+        suggest_athlete_id(id)
+    )))
+}
+
+/// An ID the rule accepts, made from `id`: runs of other characters become
+/// one '-', at most 32 characters ("Jane Doe" → "Jane-Doe").
+fn suggest_athlete_id(id: &str) -> String {
+    let mut out = String::new();
+    for c in id.trim().chars() {
+        if c.is_ascii_alphanumeric() {
+            out.push(c);
+        } else if !out.ends_with('-') && !out.is_empty() {
+            out.push('-');
+        }
     }
-    Ok(())
+    let out: String = out.trim_end_matches('-').chars().take(32).collect();
+    if out.is_empty() { "A1".into() } else { out }
 }
 
 /// A session name is one folder name under the data root: not empty, not

@@ -305,14 +305,15 @@ impl App {
         match a {
             RunAction::Calibrate => self.tab = Tab::Calibration,
             RunAction::AcquireZero => rig.send(RigCmd::AcquireZero(self.settings.zero_s)),
+            // Refused, as the buttons are disabled, while the form holds a
+            // value the run cannot be saved with (the field shows why; the
+            // log says so only for a press the buttons did not allow).
+            RunAction::Arm | RunAction::Trigger if operator::arm_blocker(&self.settings).is_some() => {
+                let why = operator::arm_blocker(&self.settings).unwrap_or_default();
+                self.error(format!("{} refused: {why}", a.label()));
+            }
             RunAction::Arm => rig.send(RigCmd::Arm),
             RunAction::Trigger => {
-                if let Err(e) =
-                    crate::run::store::validate_athlete_id(self.settings.athlete_id.trim())
-                {
-                    self.error(e.to_string());
-                    return;
-                }
                 rig.send(RigCmd::AutoLed(self.settings.auto_led));
                 rig.send(RigCmd::Trigger {
                     countdown_s: self.settings.countdown_s,
@@ -680,6 +681,13 @@ impl App {
             }
             ui.label("Session");
             ui.text_edit_singleline(&mut self.settings.session_name);
+            // Checked as typed, with the rule Restart devices applies.
+            let name = self.settings.session_name.trim();
+            if !name.is_empty()
+                && let Err(e) = crate::run::store::validate_session_name(name)
+            {
+                ui.colored_label(operator::grade_color(crate::clock::Grade::Bad), e.to_string());
+            }
             ui.checkbox(&mut self.settings.simulate, "simulated devices");
             ui.checkbox(&mut self.settings.auto_solve, "solve each run after Stop");
             ui.label("DAQ port");

@@ -422,46 +422,34 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
             ui.strong("Mean window");
             traces::stats_grid(ui, st);
         }
+        imu_note(ui, run);
         let ui = &mut cols[1];
-        ui.strong(format!("Kicks ({})", run.kicks.len()));
-        egui::ScrollArea::vertical()
-            .id_salt("kicks")
-            .max_height(190.0)
-            .show(ui, |ui| {
-                egui::Grid::new("kick-table")
-                    .striped(true)
-                    .num_columns(5)
-                    .show(ui, |ui| {
-                        for h in [
-                            "#",
-                            "start (s)",
-                            "duration (s)",
-                            "rate (Hz)",
-                            "mean v (m/s)",
-                            "swing (m/s)",
-                        ] {
-                            ui.strong(h);
-                        }
-                        ui.end_row();
-                        for (i, k) in run.kicks.iter().enumerate() {
-                            let current =
-                                fb.traces.cursor_s >= k.start_s && fb.traces.cursor_s < k.end_s;
-                            let l = |ui: &mut egui::Ui, s: String| {
-                                if current {
-                                    ui.strong(s);
-                                } else {
-                                    ui.label(s);
-                                }
-                            };
-                            l(ui, format!("{}", i + 1));
-                            l(ui, format!("{:.2}", k.start_s));
-                            l(ui, format!("{:.3}", k.duration_s));
-                            l(ui, format!("{:.2}", k.rate_hz));
-                            l(ui, format!("{:.3}", k.mean_velocity_m_s));
-                            l(ui, format!("{:.3}", k.swing_m_s));
-                            ui.end_row();
-                        }
-                    });
-            });
+        let res = fb
+            .results
+            .current()
+            .map(|s| (&s.results, s.label.as_deref()));
+        let table = super::kicks::table(run, res);
+        if let Some(t) = super::kicks::show(ui, &table, fb.traces.cursor_s) {
+            fb.traces.cursor_s = t;
+            fb.playing = false;
+        }
     });
+}
+
+/// Why the IMU angles start late: the calibration posture before them.
+fn imu_note(ui: &mut egui::Ui, run: &RunData) {
+    if let Some(until) = run.imu_angles.as_ref().and_then(|a| a.posture_until_s)
+        && until > run.start_s()
+    {
+        ui.add(
+            egui::Label::new(
+                egui::RichText::new(format!(
+                    "IMU angles from {:.1} s: before it the athlete stood, then lay still, for the sensors' mounting calibration (the angles there are zero by construction, so they are left out).",
+                    run.since_start_s(until)
+                ))
+                .small(),
+            )
+            .wrap(),
+        );
+    }
 }

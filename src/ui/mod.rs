@@ -15,6 +15,7 @@ pub mod digitiser;
 pub mod energy;
 pub mod export;
 pub mod feedback;
+pub mod kicks;
 pub mod operator;
 pub mod overlay;
 pub mod panel;

@@ -7,6 +7,7 @@ use super::rig::{DeviceStatus, RigCmd};
 use super::rundata::{LivePreview, RunData};
 use super::settings::Settings;
 use super::traces::{self, FORCE_COLOR, VELOCITY_COLOR};
+use crate::clock::{FitLimits, Grade};
 use crate::run::disk::WriteFailure;
 use crate::run::state::{RunAction, RunState};
 use crate::station::controller::RunSetup;
@@ -181,11 +182,21 @@ pub struct OperatorFeed<'a> {
 }
 
 /// One run button, enabled only when the run state allows it.
+/// Arm and Trigger also wait for a form the run can be saved with.
 fn run_button(ui: &mut egui::Ui, cx: &PanelCtx, a: RunAction) -> bool {
-    let enabled = cx.rig_ready && cx.busy.is_none() && cx.run_state.allows(a);
+    let blocked = matches!(a, RunAction::Arm | RunAction::Trigger)
+        .then(|| arm_blocker(cx.settings))
+        .flatten();
+    let enabled =
+        cx.rig_ready && cx.busy.is_none() && cx.run_state.allows(a) && blocked.is_none();
     let b = egui::Button::new(egui::RichText::new(a.label()).size(16.0))
-        .min_size(egui::vec2(110.0, 34.0));
-    ui.add_enabled(enabled, b).clicked()
+        .min_size(egui::vec2(96.0, 32.0));
+    let r = ui.add_enabled(enabled, b);
+    match blocked {
+        Some(why) if cx.run_state.allows(a) => r.on_disabled_hover_text(why),
+        _ => r,
+    }
+    .clicked()
 }
 
 pub fn setup_of(s: &Settings) -> RunSetup {
@@ -199,17 +210,62 @@ pub fn setup_of(s: &Settings) -> RunSetup {
     }
 }
 
-fn status_line(ui: &mut egui::Ui, ok: bool, name: &str, text: String) {
-    ui.horizontal(|ui| {
-        let c = if ok {
-            egui::Color32::from_rgb(30, 160, 60)
-        } else {
-            egui::Color32::from_rgb(200, 50, 40)
+/// The colour of a grade: green, orange, red.
+pub fn grade_color(g: Grade) -> egui::Color32 {
+    match g {
+        Grade::Ok => egui::Color32::from_rgb(30, 160, 60),
+        Grade::Warn => egui::Color32::from_rgb(200, 120, 0),
+        Grade::Bad => egui::Color32::from_rgb(200, 50, 40),
+    }
+}
+
+/// One device's line: its grade as a tag, its name and what it reports,
+/// wrapped to the panel's width (the panel must not grow with its text).
+fn status_line(ui: &mut egui::Ui, g: Grade, name: &str, text: String) {
+    ui.horizontal_wrapped(|ui| {
+        let tag = match g {
+            Grade::Ok => "[ok]",
+            Grade::Warn => "[warn]",
+            Grade::Bad => "[--]",
         };
-        ui.colored_label(c, if ok { "[ok]" } else { "[--]" });
+        ui.colored_label(grade_color(g), tag);
         ui.strong(name);
         ui.label(text);
     });
+}
+
+fn ok_or_bad(ok: bool) -> Grade {
+    if ok { Grade::Ok } else { Grade::Bad }
+}
+
+/// A figure's line under a device: key, value and, when judged, the
+/// verdict in its colour with the reason below it while not ok.
+fn figure_line(ui: &mut egui::Ui, key: &str, value: String, judged: Option<(Grade, String)>) {
+    ui.horizontal_wrapped(|ui| {
+        ui.add_space(12.0);
+        ui.weak(key);
+        ui.label(value);
+        if let Some((g, why)) = &judged {
+            ui.colored_label(grade_color(*g), egui::RichText::new(g.as_str()).strong())
+                .on_hover_text(why);
+        }
+    });
+    if let Some((g, why)) = judged
+        && g != Grade::Ok
+    {
+        ui.horizontal_wrapped(|ui| {
+            ui.add_space(12.0);
+            ui.colored_label(grade_color(g), egui::RichText::new(why).small());
+        });
+    }
+}
+
+/// The DAQ clock fit's grade, when there is a fit (the instruments'
+/// limits: [`FitLimits::for_instruments`]).
+pub fn clock_fit_grade(s: &DeviceStatus) -> Option<(Grade, String)> {
+    let (rms, max) = (s.clock_residual_rms_ms?, s.clock_residual_max_ms?);
+    let fps = if s.camera_fps > 1.0 { s.camera_fps } else { 50.0 };
+    Some(FitLimits::for_instruments(s.daq_rate_hz, fps).judge(rms * 1e-3, max * 1e-3))
 }
 
 pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
@@ -224,9 +280,10 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
         v.map(|x| format!("{x:.2} ms"))
             .unwrap_or_else(|| "–".into())
     };
+    let fps = if s.camera_fps > 1.0 { s.camera_fps } else { 50.0 };
     status_line(
         ui,
-        s.daq_connected,
+        ok_or_bad(s.daq_connected),
         "DAQ",
         format!(
             "{} · {:.0} Hz",
@@ -238,40 +295,41 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
             s.daq_rate_hz
         ),
     );
-    egui::Grid::new("daq-status").num_columns(2).show(ui, |ui| {
-        ui.label("port");
-        ui.label(&s.daq_port);
-        ui.end_row();
-        if let Some(d) = &s.daq_device {
-            ui.label("device");
-            ui.label(d);
-            ui.end_row();
-        }
-        ui.label("frames");
-        ui.label(format!(
+    figure_line(ui, "port", s.daq_port.clone(), None);
+    if let Some(d) = &s.daq_device {
+        figure_line(ui, "device", d.clone(), None);
+    }
+    figure_line(
+        ui,
+        "frames",
+        format!(
             "{} good, {} lost, {} CRC err.",
             s.daq_frames, s.daq_missing_frames, s.daq_crc_errors
-        ));
-        ui.end_row();
-        ui.label("clock fit");
-        ui.label(format!(
-            "residual rms {}, max {}",
+        ),
+        None,
+    );
+    figure_line(
+        ui,
+        "clock fit",
+        format!(
+            "delay rms {}, max {}",
             ms(s.clock_residual_rms_ms),
             ms(s.clock_residual_max_ms),
-        ));
-        ui.end_row();
-        ui.label("clock drift");
-        ui.label(
-            s.clock_drift_ppm
-                .map(|d| format!("{d:+.1} ppm"))
-                .unwrap_or_else(|| "–".into()),
-        );
-        ui.end_row();
-    });
+        ),
+        clock_fit_grade(s),
+    );
+    figure_line(
+        ui,
+        "clock drift",
+        s.clock_drift_ppm
+            .map(|d| format!("{d:+.1} ppm"))
+            .unwrap_or_else(|| "–".into()),
+        None,
+    );
     let cam_ok = s.camera.is_some() && s.camera_error.is_none();
     status_line(
         ui,
-        cam_ok,
+        ok_or_bad(cam_ok),
         "Camera",
         match (&s.camera, &s.camera_error) {
             (_, Some(e)) => format!("failed: {e}"),
@@ -279,20 +337,26 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
             (None, None) => "none".into(),
         },
     );
-    ui.label(format!("  {} frames seen", s.camera_frames));
-    status_line(
-        ui,
-        s.last_sync.as_ref().is_some_and(|x| x.0),
-        "Sync",
-        s.last_sync
-            .as_ref()
-            .map(|x| x.1.clone())
-            .unwrap_or_else(|| "checked after each run (LED)".into()),
-    );
+    figure_line(ui, "frames", format!("{} seen", s.camera_frames), None);
+    match &s.last_sync {
+        Some(check) => {
+            let (g, why) = check.grade(fps);
+            status_line(ui, g, "Sync", sync_text(check));
+            if g != Grade::Ok {
+                figure_line(ui, "", String::new(), Some((g, why)));
+            }
+        }
+        None => status_line(
+            ui,
+            Grade::Warn,
+            "Sync",
+            "checked after each run (LED)".into(),
+        ),
+    }
     if s.imus.is_empty() {
         status_line(
             ui,
-            false,
+            Grade::Warn,
             "IMU",
             if simulated {
                 "four simulated Shimmer3s start with each run".into()
@@ -301,13 +365,17 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
             },
         );
     }
+    // The IMUs' fits: the RMS limits (the largest delay is the DAQ box's).
+    let imu_limits = FitLimits::for_instruments(f64::NAN, fps);
     for m in &s.imus {
+        let fit = m.clock_residual_rms_ms.map(|r| imu_limits.rms(r * 1e-3));
+        let link = ok_or_bad(m.connected && m.lost_packets == 0);
         status_line(
             ui,
-            m.connected && m.lost_packets == 0,
+            fit.map_or(link, |f| f.max(link)),
             &format!("IMU {}", m.segment),
             format!(
-                "{} · {} · {} packets, {} lost · clock fit {}",
+                "{} · {} · {} packets, {} lost · clock fit rms {}{}",
                 if m.connected {
                     "streaming"
                 } else {
@@ -318,13 +386,25 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
                     .unwrap_or_else(|| "–".into()),
                 m.packets,
                 m.lost_packets,
-                ms(m.clock_residual_rms_ms)
+                ms(m.clock_residual_rms_ms),
+                match fit {
+                    Some(g @ (Grade::Warn | Grade::Bad)) => format!(
+                        " ({}: over {:.0} ms)",
+                        g.as_str(),
+                        if g == Grade::Bad {
+                            imu_limits.rms_warn_s
+                        } else {
+                            imu_limits.rms_ok_s
+                        } * 1e3
+                    ),
+                    _ => String::new(),
+                }
             ),
         );
     }
     status_line(
         ui,
-        !s.calibration_nominal,
+        ok_or_bad(!s.calibration_nominal),
         "Forces",
         if s.calibration_nominal {
             "NOMINAL gains: not calibrated".into()
@@ -333,12 +413,55 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
         },
     );
     if let Some(w) = &s.last_warning {
-        ui.colored_label(
-            egui::Color32::from_rgb(200, 120, 0),
-            format!("warning: {w}"),
+        ui.add(
+            egui::Label::new(
+                egui::RichText::new(format!("warning: {w}"))
+                    .color(egui::Color32::from_rgb(200, 120, 0)),
+            )
+            .wrap(),
         );
     }
 }
+
+/// The LED check in a line.
+fn sync_text(m: &crate::run::store::SyncCheck) -> String {
+    if m.verified {
+        format!(
+            "LED sync verified: offset {:.1} ± {:.1} ms ({} edges)",
+            m.offset_mean_ms.unwrap_or(f64::NAN),
+            m.offset_sd_ms.unwrap_or(f64::NAN),
+            m.edges_used
+        )
+    } else {
+        m.reason.clone()
+    }
+}
+
+/// Why the athlete ID cannot be used, if it cannot: the one rule
+/// ([`crate::run::store::validate_athlete_id`]) the field applies as it is
+/// typed, and Arm and Trigger before they go to the rig.
+pub fn athlete_id_problem(s: &Settings) -> Option<String> {
+    crate::run::store::validate_athlete_id(s.athlete_id.trim())
+        .err()
+        .map(|e| e.to_string())
+}
+
+/// What stops Arm (and Trigger): a field the run cannot be saved with.
+pub fn arm_blocker(s: &Settings) -> Option<String> {
+    athlete_id_problem(s)
+}
+
+/// The run form's fields' width: the form fits the narrowest side panel.
+const FIELD_W: f32 = 170.0;
+
+/// The operator's side panel: resizable within these bounds, its text
+/// wrapped to its width so that it never grows with what it shows. A new
+/// id from the one before bounds were kept: egui persists panel widths,
+/// and a width saved wide would otherwise stay.
+const SIDE_ID: &str = "operator-side";
+pub const SIDE_MIN_W: f32 = 280.0;
+pub const SIDE_MAX_W: f32 = 400.0;
+const SIDE_DEFAULT_W: f32 = 320.0;
 
 fn run_form(ui: &mut egui::Ui, cx: &mut PanelCtx) {
     ui.heading("Run");
@@ -347,11 +470,32 @@ fn run_form(ui: &mut egui::Ui, cx: &mut PanelCtx) {
         egui::Grid::new("run-form").num_columns(2).show(ui, |ui| {
             let s = &mut *cx.settings;
             let l = ui.label("Athlete ID");
-            ui.add(egui::TextEdit::singleline(&mut s.athlete_id).desired_width(160.0))
-                .labelled_by(l.id);
+            // Checked as typed with the rule Arm and Trigger apply; the
+            // message sits under the field and goes when it is fixed.
+            let problem = athlete_id_problem(s);
+            ui.vertical(|ui| {
+                ui.set_max_width(FIELD_W);
+                let mut edit = egui::TextEdit::singleline(&mut s.athlete_id)
+                    .desired_width(FIELD_W)
+                    .hint_text("e.g. A7 or Jane-Doe");
+                if problem.is_some() {
+                    edit = edit
+                        .background_color(egui::Color32::from_rgb(90, 20, 20))
+                        .text_color(egui::Color32::from_rgb(255, 190, 190));
+                }
+                ui.add(edit).labelled_by(l.id);
+                if let Some(p) = &problem {
+                    ui.add(
+                        egui::Label::new(
+                            egui::RichText::new(p).color(grade_color(Grade::Bad)).small(),
+                        )
+                        .wrap(),
+                    );
+                }
+            });
             ui.end_row();
             let l = ui.label("Description");
-            ui.add(egui::TextEdit::singleline(&mut s.description).desired_width(160.0))
+            ui.add(egui::TextEdit::singleline(&mut s.description).desired_width(FIELD_W))
                 .labelled_by(l.id);
             ui.end_row();
             ui.label("Tow speed");
@@ -376,7 +520,7 @@ fn run_form(ui: &mut egui::Ui, cx: &mut PanelCtx) {
             ui.add(
                 egui::TextEdit::multiline(&mut s.comments)
                     .desired_rows(2)
-                    .desired_width(160.0),
+                    .desired_width(FIELD_W),
             )
             .labelled_by(l.id);
             ui.end_row();
@@ -398,7 +542,9 @@ fn run_form(ui: &mut egui::Ui, cx: &mut PanelCtx) {
             ui.end_row();
         });
     });
-    ui.label(format!("Session: {}", cx.settings.session_dir().display()));
+    ui.add(
+        egui::Label::new(format!("Session: {}", cx.settings.session_dir().display())).wrap(),
+    );
 }
 
 /// A failed write in the last run (red, until the next run starts), and
@@ -443,12 +589,13 @@ fn disk_banners(ui: &mut egui::Ui, cx: &mut PanelCtx, feed: &OperatorFeed) {
 }
 
 pub fn show(ui: &mut egui::Ui, op: &mut OperatorState, cx: &mut PanelCtx, feed: OperatorFeed) {
-    egui::Panel::left("operator-left")
+    egui::Panel::left(SIDE_ID)
         .resizable(true)
-        .default_size(340.0)
-        .max_size(420.0)
+        .default_size(SIDE_DEFAULT_W)
+        .size_range(SIDE_MIN_W..=SIDE_MAX_W)
         .show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| {
+                ui.set_max_width(ui.available_width());
                 device_status(ui, cx.status, cx.simulated);
                 ui.separator();
                 run_form(ui, cx);
@@ -486,7 +633,8 @@ pub fn show(ui: &mut egui::Ui, op: &mut OperatorState, cx: &mut PanelCtx, feed: 
 }
 
 fn buttons_row(ui: &mut egui::Ui, cx: &mut PanelCtx, feed: &OperatorFeed) {
-    ui.horizontal(|ui| {
+    // Wrapped: at 1280 px beside the side panel the row must not clip.
+    ui.horizontal_wrapped(|ui| {
         let mut pressed = None;
         for a in RunAction::BUTTONS {
             if run_button(ui, cx, a) {
@@ -519,7 +667,8 @@ fn buttons_row(ui: &mut egui::Ui, cx: &mut PanelCtx, feed: &OperatorFeed) {
             cx.send(Command::Rig(RigCmd::AutoLed(on)));
         }
     });
-    ui.horizontal(|ui| {
+    arm_notes(ui, cx);
+    ui.horizontal_wrapped(|ui| {
         ui.label(
             egui::RichText::new(format!("State: {}", cx.run_state.describe()))
                 .size(18.0)
@@ -555,6 +704,38 @@ fn buttons_row(ui: &mut egui::Ui, cx: &mut PanelCtx, feed: &OperatorFeed) {
             ui.label(b);
         }
     });
+}
+
+/// Beside the buttons while a run may be armed: what holds Arm back (it
+/// is disabled), and a clock fit outside its limits (Arm still records:
+/// the delays do not enter the timestamps, but a DAQ link that stalls past
+/// the box's buffer loses samples).
+fn arm_notes(ui: &mut egui::Ui, cx: &PanelCtx) {
+    let before_run = matches!(
+        cx.run_state,
+        RunState::Idle | RunState::Zeroed | RunState::Armed
+    );
+    if !before_run {
+        return;
+    }
+    if let Some(why) = arm_blocker(cx.settings) {
+        ui.colored_label(
+            grade_color(Grade::Bad),
+            format!("Arm waits for the run form: {why}"),
+        );
+    }
+    if let Some((g, why)) = clock_fit_grade(cx.status)
+        && g != Grade::Ok
+    {
+        ui.add(
+            egui::Label::new(egui::RichText::new(format!(
+                "DAQ clock fit {}: {why}. Arm still records; check the DAQ's USB link, or Restart devices (Debug).",
+                g.as_str()
+            ))
+            .color(grade_color(g)))
+            .wrap(),
+        );
+    }
 }
 
 fn live_view(ui: &mut egui::Ui, op: &mut OperatorState, cx: &PanelCtx, feed: &OperatorFeed) {

@@ -35,7 +35,11 @@ impl AlignOn {
 /// One run on the overlay's common time axis.
 #[derive(Debug, Clone)]
 pub struct Aligned {
+    /// The run's id (the key of the ranking).
     pub name: String,
+    /// What the screen calls it ([`run_labels`]) and its colour.
+    pub label: String,
+    pub color: egui::Color32,
     /// Seconds since the event.
     pub t: Vec<f64>,
     pub v: Vec<f64>,
@@ -95,6 +99,8 @@ pub fn align(name: &str, sig: &Signals, on: AlignOn, mark_m: f64) -> Result<Alig
         .ok_or_else(|| format!("{name}: no {} in this run", on.label()))?;
     Ok(Aligned {
         name: name.to_string(),
+        label: name.to_string(),
+        color: COLORS[0],
         t: sig.t_s.iter().map(|x| x - e).collect(),
         v: sig.velocity_m_s.clone(),
         d: integrate_from(&sig.t_s, &sig.velocity_m_s, e),
@@ -133,19 +139,72 @@ pub fn verdict(r: &[(String, Option<f64>)], target_m: f64) -> String {
     }
 }
 
-/// A run's folder, name, signals and default solver results.
-pub type LoadedRun = (
-    PathBuf,
-    String,
-    Signals,
-    Option<crate::run::results::Results>,
-);
+/// A run loaded for the overlay: its folder, what names it, its signals
+/// and default solver results.
+#[derive(Debug, Clone)]
+pub struct LoadedRun {
+    pub dir: PathBuf,
+    pub run_id: String,
+    pub athlete_id: String,
+    pub description: String,
+    pub number: u32,
+    pub sig: Signals,
+    pub results: Option<crate::run::results::Results>,
+}
+
+/// The longest description a label shows (then "…"): the key and the
+/// tables stay readable at 1280 px.
+const LABEL_DESCRIPTION_CHARS: usize = 28;
+
+/// Short, unique names for the runs: "athlete · description"; the run's
+/// number is added where two would read the same, and the run id stands
+/// in when there is neither athlete nor description.
+pub fn run_labels(runs: &[LoadedRun]) -> Vec<String> {
+    let base: Vec<String> = runs
+        .iter()
+        .map(|r| {
+            let d = r.description.trim();
+            let d = if d.chars().count() > LABEL_DESCRIPTION_CHARS {
+                let cut: String = d.chars().take(LABEL_DESCRIPTION_CHARS - 1).collect();
+                format!("{}…", cut.trim_end())
+            } else {
+                d.to_string()
+            };
+            match (r.athlete_id.trim(), d.as_str()) {
+                ("", "") => r.run_id.clone(),
+                (a, "") => format!("{a} · run {}", r.number),
+                ("", d) => d.to_string(),
+                (a, d) => format!("{a} · {d}"),
+            }
+        })
+        .collect();
+    let mut out: Vec<String> = base
+        .iter()
+        .zip(runs)
+        .map(|(b, r)| {
+            if base.iter().filter(|x| *x == b).count() > 1 {
+                format!("{b} (#{})", r.number)
+            } else {
+                b.clone()
+            }
+        })
+        .collect();
+    // Still the same (equal numbers across sessions): the run id.
+    for i in 0..out.len() {
+        if out.iter().filter(|x| **x == out[i]).count() > 1 {
+            out[i] = runs[i].run_id.clone();
+        }
+    }
+    out
+}
 
 #[derive(Default)]
 pub struct OverlayState {
     pub selected: Vec<PathBuf>,
     pub align_on: AlignOn,
     pub loaded: Vec<LoadedRun>,
+    /// Each loaded run's label ([`run_labels`]), in `loaded`'s order.
+    pub labels: Vec<String>,
     pub loading: Option<Job<Result<Vec<LoadedRun>, String>>>,
     pub aligned: Vec<Aligned>,
     pub ranking: Vec<(String, Option<f64>)>,
@@ -162,8 +221,15 @@ impl OverlayState {
                 .map(|d| {
                     let meta = crate::run::store::RunMeta::load(d).map_err(|e| e.to_string())?;
                     let sig = Signals::read(&d.join(SIGNALS_FILE)).map_err(|e| e.to_string())?;
-                    let res = super::rundata::read_results(d);
-                    Ok((d.clone(), meta.run_id, sig, res))
+                    Ok(LoadedRun {
+                        dir: d.clone(),
+                        run_id: meta.run_id,
+                        athlete_id: meta.athlete_id,
+                        description: meta.description,
+                        number: meta.number,
+                        sig,
+                        results: super::rundata::read_results(d),
+                    })
                 })
                 .collect()
         }));
@@ -174,6 +240,7 @@ impl OverlayState {
         match poll_job(&mut self.loading) {
             Some(Ok(v)) => {
                 self.loaded = v;
+                self.labels = run_labels(&self.loaded);
                 self.dirty = true;
                 self.error = None;
             }
@@ -190,8 +257,13 @@ impl OverlayState {
         self.aligned = self
             .loaded
             .iter()
-            .filter_map(|(_, n, s, _)| match align(n, s, self.align_on, mark_m) {
-                Ok(a) => Some(a),
+            .enumerate()
+            .filter_map(|(k, r)| match align(&r.run_id, &r.sig, self.align_on, mark_m) {
+                Ok(mut a) => {
+                    a.label = self.labels.get(k).cloned().unwrap_or_default();
+                    a.color = color_of(k);
+                    Some(a)
+                }
                 Err(e) => {
                     errs.push(e);
                     None
@@ -203,6 +275,40 @@ impl OverlayState {
             self.error = Some(errs.join("; "));
         }
     }
+
+    /// A run id's label and colour (the id itself and grey if unknown).
+    pub fn label_of(&self, run_id: &str) -> (String, egui::Color32) {
+        self.loaded
+            .iter()
+            .position(|r| r.run_id == run_id)
+            .map(|k| (self.labels.get(k).cloned().unwrap_or_default(), color_of(k)))
+            .unwrap_or_else(|| (run_id.to_string(), egui::Color32::GRAY))
+    }
+}
+
+/// The k-th loaded run's colour (the same in the key, tables and plots).
+pub fn color_of(k: usize) -> egui::Color32 {
+    COLORS[k % COLORS.len()]
+}
+
+/// A run's colour swatch, named for assistive technology (and the tests)
+/// "colour of <label>".
+pub fn swatch(ui: &mut egui::Ui, label: &str, color: egui::Color32) -> egui::Response {
+    let h = ui.text_style_height(&egui::TextStyle::Body);
+    let (rect, resp) = ui.allocate_exact_size(egui::vec2(h * 1.4, h * 0.8), egui::Sense::hover());
+    ui.painter().rect_filled(rect, 2.0, color);
+    let name = format!("colour of {label}");
+    resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, &name));
+    resp
+}
+
+/// One entry of the colour key: swatch and label, the run id on hover.
+fn key_entry(ui: &mut egui::Ui, label: &str, color: egui::Color32, run_id: &str) {
+    ui.horizontal(|ui| {
+        ui.spacing_mut().item_spacing.x = 4.0;
+        swatch(ui, label, color).on_hover_text(run_id);
+        ui.label(label).on_hover_text(run_id);
+    });
 }
 
 const COLORS: [egui::Color32; 6] = [
@@ -214,23 +320,29 @@ const COLORS: [egui::Color32; 6] = [
     egui::Color32::from_rgb(20, 150, 160),
 ];
 
+/// The overlay's runs list: resizable within bounds, its lines wrapped.
+const LIST_MIN_W: f32 = 220.0;
+const LIST_MAX_W: f32 = 360.0;
+
 /// `runs` are the runs the browser found (the ones to tick).
 pub fn show(ui: &mut egui::Ui, o: &mut OverlayState, cx: &mut PanelCtx, runs: &[RunEntry]) {
     let ctx = ui.ctx().clone();
-    egui::Panel::left("overlay-runs")
+    egui::Panel::left("overlay-list")
         .resizable(true)
-        .default_size(300.0)
+        .default_size(270.0)
+        .size_range(LIST_MIN_W..=LIST_MAX_W)
         .show(ui, |ui| {
             ui.heading("Runs");
             ui.label("Tick the runs to overlay:");
             egui::ScrollArea::vertical()
                 .max_height(ui.available_height() - 40.0)
                 .show(ui, |ui| {
+                    ui.set_max_width(ui.available_width());
                     for e in runs {
                         let mut on = o.selected.contains(&e.dir);
                         let text = format!(
                             "{} · {} · {}",
-                            e.meta.run_id,
+                            e.meta.athlete_id,
                             e.meta.description,
                             e.meta
                                 .summary
@@ -238,7 +350,11 @@ pub fn show(ui: &mut egui::Ui, o: &mut OverlayState, cx: &mut PanelCtx, runs: &[
                                 .map(|v| format!("{v:.2} m/s"))
                                 .unwrap_or_default()
                         );
-                        if ui.checkbox(&mut on, text).changed() {
+                        if ui
+                            .checkbox(&mut on, text)
+                            .on_hover_text(&e.meta.run_id)
+                            .changed()
+                        {
                             if on {
                                 o.selected.push(e.dir.clone());
                             } else {
@@ -260,7 +376,7 @@ pub fn show(ui: &mut egui::Ui, o: &mut OverlayState, cx: &mut PanelCtx, runs: &[
     let (mark, target) = (cx.settings.overlay_mark_m, cx.settings.overlay_target_m);
     o.update(mark, target);
     egui::CentralPanel::default().show(ui, |ui| {
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.label("Align on");
             for a in [AlignOn::Start, AlignOn::FirstLed, AlignOn::DistanceMark] {
                 ui.selectable_value(&mut o.align_on, a, a.label());
@@ -290,103 +406,149 @@ pub fn show(ui: &mut egui::Ui, o: &mut OverlayState, cx: &mut PanelCtx, runs: &[
             ui.label("Tick two or more runs and press Overlay.");
             return;
         }
-        ui.label(
-            egui::RichText::new(verdict(&o.ranking, target))
-                .size(18.0)
-                .strong(),
+        let labelled: Vec<(String, Option<f64>)> = o
+            .ranking
+            .iter()
+            .map(|(id, t)| (o.label_of(id).0, *t))
+            .collect();
+        ui.add(
+            egui::Label::new(
+                egui::RichText::new(verdict(&labelled, target))
+                    .size(18.0)
+                    .strong(),
+            )
+            .wrap(),
         );
-        egui::Grid::new("race")
-            .striped(true)
-            .num_columns(3)
-            .show(ui, |ui| {
-                ui.strong("run");
-                ui.strong(format!("time to {target} m"));
-                ui.strong("behind the first");
-                ui.end_row();
-                let first = o.ranking.first().and_then(|r| r.1);
-                for (n, t) in &o.ranking {
-                    ui.label(n);
-                    ui.label(
-                        t.map(|t| format!("{t:.3} s"))
-                            .unwrap_or_else(|| "not reached".into()),
-                    );
-                    ui.label(match (t, first) {
-                        (Some(t), Some(f)) => format!("+{:.3} s", t - f),
-                        _ => "–".into(),
-                    });
-                    ui.end_row();
+        egui::ScrollArea::horizontal()
+            .id_salt("overlay-tables")
+            .max_height(ui.available_height() * 0.4)
+            .show(ui, |ui| tables(ui, o, target));
+        // The colour key, always in view above the plots (the plots'
+        // legends may be hidden or cover one another).
+        ui.horizontal_wrapped(|ui| {
+            ui.strong("Key:");
+            for a in &o.aligned {
+                key_entry(ui, &a.label, a.color, &a.name);
+                ui.add_space(8.0);
+            }
+        });
+        plots(ui, o, target);
+    });
+}
+
+/// The race (each run's time to the distance) and, opened, the solver's
+/// headline figures with one column per run; every run with its swatch.
+fn tables(ui: &mut egui::Ui, o: &OverlayState, target: f64) {
+    egui::Grid::new("race")
+        .striped(true)
+        .num_columns(4)
+        .show(ui, |ui| {
+            ui.strong("run");
+            ui.strong(format!("time to {target} m"));
+            ui.strong("behind the first");
+            ui.strong("solver result");
+            ui.end_row();
+            let first = o.ranking.first().and_then(|r| r.1);
+            for (id, t) in &o.ranking {
+                let (label, color) = o.label_of(id);
+                key_entry(ui, &label, color, id);
+                ui.label(
+                    t.map(|t| format!("{t:.3} s"))
+                        .unwrap_or_else(|| "not reached".into()),
+                );
+                ui.label(match (t, first) {
+                    (Some(t), Some(f)) => format!("+{:.3} s", t - f),
+                    _ => "–".into(),
+                });
+                match o.loaded.iter().find(|l| &l.run_id == id).and_then(|l| l.results.as_ref()) {
+                    Some(v) => {
+                        ui.colored_label(super::verdict::color(v.verdict()), v.verdict().as_str())
+                            .on_hover_text(super::verdict::line(v));
+                    }
+                    None => {
+                        ui.label("not solved");
+                    }
                 }
-            });
-        if o.loaded.iter().any(|l| l.3.is_some()) {
-            ui.collapsing("Solver results of these runs", |ui| {
-                egui::Grid::new("overlay-results")
-                    .striped(true)
-                    .show(ui, |ui| {
-                        ui.strong("run");
-                        ui.strong("result");
-                        for f in crate::run::results::Figure::HEADLINE {
-                            ui.strong(f.label());
+                ui.end_row();
+            }
+        });
+    if o.loaded.iter().any(|l| l.results.is_some()) {
+        ui.collapsing("Solver results of these runs", |ui| {
+            egui::Grid::new("overlay-results")
+                .striped(true)
+                .show(ui, |ui| {
+                    ui.strong("figure");
+                    for (k, l) in o.loaded.iter().enumerate() {
+                        let label = o.labels.get(k).cloned().unwrap_or_default();
+                        key_entry(ui, &label, color_of(k), &l.run_id);
+                    }
+                    ui.end_row();
+                    ui.label("result");
+                    for l in &o.loaded {
+                        match &l.results {
+                            Some(v) => {
+                                ui.colored_label(
+                                    super::verdict::color(v.verdict()),
+                                    v.verdict().as_str(),
+                                )
+                                .on_hover_text(super::verdict::line(v));
+                            }
+                            None => {
+                                ui.label("not solved");
+                            }
                         }
-                        ui.end_row();
-                        for (_, n, _, r) in &o.loaded {
-                            ui.label(n);
-                            match r {
+                    }
+                    ui.end_row();
+                    for f in crate::run::results::Figure::HEADLINE {
+                        ui.label(f.label());
+                        for l in &o.loaded {
+                            match &l.results {
                                 Some(v) => {
-                                    ui.colored_label(
-                                        super::verdict::color(v.verdict()),
-                                        v.verdict().as_str(),
-                                    )
-                                    .on_hover_text(super::verdict::line(v));
-                                    for f in crate::run::results::Figure::HEADLINE {
-                                        super::verdict::figure(ui, v, f, None);
-                                    }
+                                    super::verdict::figure(ui, v, f, None);
                                 }
                                 None => {
-                                    ui.label("not solved");
+                                    ui.label("–");
                                 }
                             }
-                            ui.end_row();
                         }
-                    });
-            });
-        }
-        let h = (ui.available_height() / 2.0 - 8.0).max(100.0);
-        let group = ui.scope_id().with("overlay-x");
-        Plot::new("overlay-velocity")
-            .height(h)
-            .link_axis(group, [true, false])
-            .legend(Legend::default())
-            .x_axis_label(format!("time since {} (s)", o.align_on.label()))
-            .y_axis_label("velocity (m/s)")
-            .show(ui, |p| {
-                for (k, a) in o.aligned.iter().enumerate() {
-                    let pts = super::rundata::decimate(&a.t, &a.v, f64::MIN, f64::MAX, 1200);
-                    p.line(
-                        Line::new(a.name.clone(), PlotPoints::from(pts))
-                            .color(COLORS[k % COLORS.len()]),
-                    );
-                }
-                p.vline(VLine::new("event", 0.0).color(egui::Color32::GRAY));
-            });
-        Plot::new("overlay-distance")
-            .height(h)
-            .link_axis(group, [true, false])
-            .legend(Legend::default())
-            .x_axis_label(format!("time since {} (s)", o.align_on.label()))
-            .y_axis_label("distance since the event (m)")
-            .show(ui, |p| {
-                for (k, a) in o.aligned.iter().enumerate() {
-                    let pts = super::rundata::decimate(&a.t, &a.d, f64::MIN, f64::MAX, 600);
-                    p.line(
-                        Line::new(a.name.clone(), PlotPoints::from(pts))
-                            .color(COLORS[k % COLORS.len()]),
-                    );
-                }
-                p.hline(
-                    egui_plot::HLine::new(format!("{target} m"), target).color(egui::Color32::GRAY),
-                );
-            });
-    });
+                        ui.end_row();
+                    }
+                });
+        });
+    }
+}
+
+fn plots(ui: &mut egui::Ui, o: &OverlayState, target: f64) {
+    let h = (ui.available_height() / 2.0 - 8.0).max(100.0);
+    let group = ui.scope_id().with("overlay-x");
+    Plot::new("overlay-velocity")
+        .height(h)
+        .link_axis(group, [true, false])
+        .legend(Legend::default())
+        .x_axis_label(format!("time since {} (s)", o.align_on.label()))
+        .y_axis_label("velocity (m/s)")
+        .show(ui, |p| {
+            for a in &o.aligned {
+                let pts = super::rundata::decimate(&a.t, &a.v, f64::MIN, f64::MAX, 1200);
+                p.line(Line::new(a.label.clone(), PlotPoints::from(pts)).color(a.color));
+            }
+            p.vline(VLine::new("event", 0.0).color(egui::Color32::GRAY));
+        });
+    Plot::new("overlay-distance")
+        .height(h)
+        .link_axis(group, [true, false])
+        .legend(Legend::default())
+        .x_axis_label(format!("time since {} (s)", o.align_on.label()))
+        .y_axis_label("distance since the event (m)")
+        .show(ui, |p| {
+            for a in &o.aligned {
+                let pts = super::rundata::decimate(&a.t, &a.d, f64::MIN, f64::MAX, 600);
+                p.line(Line::new(a.label.clone(), PlotPoints::from(pts)).color(a.color));
+            }
+            p.hline(
+                egui_plot::HLine::new(format!("{target} m"), target).color(egui::Color32::GRAY),
+            );
+        });
 }
 
 #[cfg(test)]
@@ -415,6 +577,41 @@ mod tests {
         assert!((r[0].1.unwrap() - 7.5).abs() < 1e-6);
         assert!((r[1].1.unwrap() - 10.0).abs() < 1e-6);
         assert!(verdict(&r, 15.0).contains("2.500 s ahead of B"));
+    }
+
+    fn loaded(id: &str, athlete: &str, description: &str, number: u32) -> LoadedRun {
+        LoadedRun {
+            dir: PathBuf::from(id),
+            run_id: id.into(),
+            athlete_id: athlete.into(),
+            description: description.into(),
+            number,
+            sig: sig(1.0, 1.0, 10),
+            results: None,
+        }
+    }
+
+    /// Labels are athlete and description, made unique by the run's
+    /// number, short, and the id only when nothing else names the run.
+    #[test]
+    fn runs_are_labelled_by_athlete_and_description() {
+        let runs = [
+            loaded("2026-December-18_Athlete_DEMO_001", "DEMO", "UUS T2 trial", 1),
+            loaded("2026-December-18_Athlete_DEMO_002", "DEMO", "UUS T1 trial", 2),
+            loaded("2026-December-18_Athlete_DEMO_003", "DEMO", "UUS T1 trial", 3),
+            loaded("R-x", "", "", 4),
+            loaded("R-y", "A2", "a description far longer than any key can show", 5),
+        ];
+        let l = run_labels(&runs);
+        assert_eq!(l[0], "DEMO · UUS T2 trial");
+        assert_eq!(l[1], "DEMO · UUS T1 trial (#2)");
+        assert_eq!(l[2], "DEMO · UUS T1 trial (#3)");
+        assert_eq!(l[3], "R-x");
+        assert_eq!(l[4], "A2 · a description far longer th…");
+        assert!(l[4].chars().count() <= 5 + LABEL_DESCRIPTION_CHARS);
+        // Same athlete, description and number (two sessions): the ids.
+        let twins = [loaded("S1_001", "A", "d", 1), loaded("S2_001", "A", "d", 1)];
+        assert_eq!(run_labels(&twins), ["S1_001", "S2_001"]);
     }
 
     #[test]

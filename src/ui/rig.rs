@@ -79,7 +79,8 @@ pub struct DeviceStatus {
     pub camera_frames: u64,
     pub calibration: String,
     pub calibration_nominal: bool,
-    pub last_sync: Option<(bool, String)>,
+    /// The last run's LED check (the operator screen grades it).
+    pub last_sync: Option<crate::run::store::SyncCheck>,
     pub led: bool,
     pub last_warning: Option<String>,
     /// Per IMU while recording: segment, connected, rate (Hz), packets,
@@ -239,7 +240,7 @@ struct Worker {
     next_led_toggle: Option<Instant>,
     last_status: Instant,
     last_counts: (Instant, u64, u64),
-    last_sync: Option<(bool, String)>,
+    last_sync: Option<crate::run::store::SyncCheck>,
     /// The IMUs of the run recording now.
     imu: Option<ImuRecorder>,
     /// The run's write failure was sent to the UI (once per run).
@@ -571,17 +572,7 @@ impl Worker {
         match r {
             Ok(dir) => {
                 if let Ok(m) = RunMeta::load(&dir) {
-                    let text = if m.sync.verified {
-                        format!(
-                            "LED sync verified: offset {:.1} ± {:.1} ms ({} edges)",
-                            m.sync.offset_mean_ms.unwrap_or(0.0),
-                            m.sync.offset_sd_ms.unwrap_or(0.0),
-                            m.sync.edges_used
-                        )
-                    } else {
-                        m.sync.reason.clone()
-                    };
-                    self.last_sync = Some((m.sync.verified, text));
+                    self.last_sync = Some(m.sync);
                 }
                 for w in self.ctl.take_warnings() {
                     self.out.send(RigEvent::Info(format!("warning: {w}")));

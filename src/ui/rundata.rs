@@ -193,6 +193,26 @@ pub struct ImuAngleSeries {
     pub t_s: Vec<f64>,
     pub knee_deg: Vec<f64>,
     pub hip_deg: Vec<f64>,
+    /// Session seconds until which the angles are left out (NaN): the
+    /// calibration posture (standing still, then lying still) the
+    /// sensors' mounting is measured on, where the angles are zero by
+    /// construction rather than measured.
+    pub posture_until_s: Option<f64>,
+}
+
+impl ImuAngleSeries {
+    /// The angles before the end of the calibration posture left out
+    /// (see [`Self::posture_until_s`]).
+    pub fn without_posture(mut self, until_s: f64) -> Self {
+        for (i, &t) in self.t_s.iter().enumerate() {
+            if t <= until_s {
+                self.knee_deg[i] = f64::NAN;
+                self.hip_deg[i] = f64::NAN;
+            }
+        }
+        self.posture_until_s = Some(until_s);
+        self
+    }
 }
 
 pub fn read_imu_angles(path: &Path) -> Option<ImuAngleSeries> {
@@ -324,7 +344,16 @@ pub fn load_run(dir: &Path) -> Result<RunData, String> {
         video,
         kicks,
         opened_note,
-        imu_angles: read_imu_angles(&dir.join(crate::run::imu::IMU_ANGLES_FILE)),
+        imu_angles: read_imu_angles(&dir.join(crate::run::imu::IMU_ANGLES_FILE)).map(|a| {
+            let posture = crate::run::imu::ImuSummary::load(dir)
+                .ok()
+                .and_then(|s| s.calibration)
+                .map(|c| c.lie_s.1);
+            match posture {
+                Some(until) => a.without_posture(until),
+                None => a,
+            }
+        }),
     })
 }
 

@@ -414,7 +414,10 @@ pub fn results_panel(ui: &mut egui::Ui, res: &mut RunResults, dir: &Path, cx: &m
                     ] {
                         let d = f.decimals();
                         if let Some((m, sd, n)) = r.per_kick(f) {
-                            ui.label(k);
+                            let l = ui.label(k);
+                            if f == Figure::MeanMaxActivity {
+                                l.on_hover_text(super::kicks::ACTIVITY_NOTE);
+                            }
                             ui.label(format!("{m:.d$} ± {sd:.d$} {} ({n} kicks)", f.unit()));
                             ui.end_row();
                         }

@@ -17,6 +17,38 @@ use crate::protocol::image::RgbImage;
 use crate::run::store::SyncCheck;
 use serde::{Deserialize, Serialize};
 
+/// The grade beside the LED check's own limit (`sd > 0.25 × exposure`
+/// does not verify).
+impl SyncCheck {
+    /// The check's grade for a camera at `camera_fps` (50 when unknown),
+    /// with the reason. The offset's spread over the LED edges is judged
+    /// against the camera's frame period: ok within a tenth of a frame
+    /// (2 ms at 50 fps: the frame nearest a sample is never in doubt), warn
+    /// up to a quarter (5 ms, the LED check's own limit beyond which it
+    /// does not verify), bad beyond or when not verified.
+    pub fn grade(&self, camera_fps: f64) -> (crate::clock::Grade, String) {
+        use crate::clock::Grade;
+        let frame_ms =
+            1e3 / if camera_fps.is_finite() && camera_fps > 1.0 { camera_fps } else { 50.0 };
+        if !self.verified {
+            return (Grade::Bad, self.reason.clone());
+        }
+        let Some(sd) = self.offset_sd_ms else {
+            return (Grade::Warn, "verified, but the offset's spread is unknown".into());
+        };
+        let (ok, warn) = (0.1 * frame_ms, 0.25 * frame_ms);
+        let g = crate::clock::grade(sd, ok, warn);
+        let why = match g {
+            Grade::Ok => format!("spread {sd:.1} ms ≤ {ok:.0} ms (a tenth of a frame)"),
+            _ => format!(
+                "spread {sd:.1} ms over {:.0} ms (a frame is {frame_ms:.0} ms)",
+                if g == Grade::Warn { ok } else { warn }
+            ),
+        };
+        (g, why)
+    }
+}
+
 /// A rectangle in pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Roi {
