@@ -397,8 +397,12 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
                 });
         });
     let Some(run) = fb.run.as_ref() else { return };
-    ui.columns(2, |cols| {
-        let ui = &mut cols[0];
+    // The figures in a narrow column, the kick table in the rest (it has
+    // up to eight columns).
+    ui.horizontal_top(|ui| {
+        let summary_w = (ui.available_width() * 0.32).clamp(200.0, 300.0);
+        ui.vertical(|ui| {
+        ui.set_width(summary_w);
         ui.strong("Mean and spread");
         let s = &run.meta.summary;
         let f = traces::figure;
@@ -423,7 +427,9 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
             traces::stats_grid(ui, st);
         }
         imu_note(ui, run);
-        let ui = &mut cols[1];
+        });
+        ui.separator();
+        ui.vertical(|ui| {
         let res = fb
             .results
             .current()
@@ -433,6 +439,7 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
             fb.traces.cursor_s = t;
             fb.playing = false;
         }
+        });
     });
 }
 

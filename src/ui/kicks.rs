@@ -82,13 +82,13 @@ pub fn table(run: &RunData, results: Option<(&Results, Option<&str>)>) -> KickTa
             KickTable {
                 source,
                 header: vec![
-                    "start (s)",
-                    "duration (s)",
-                    "frequency (Hz)",
-                    "mean v (m/s)",
-                    "mean thrust (N)",
-                    "peak thrust (N)",
-                    "largest activity (× max strength)",
+                    "start\n(s)",
+                    "duration\n(s)",
+                    "frequency\n(Hz)",
+                    "mean v\n(m/s)",
+                    "mean thrust\n(N)",
+                    "peak thrust\n(N)",
+                    "largest activity\n(× max strength)",
                 ],
                 rows,
                 has_activity: true,
@@ -100,11 +100,11 @@ pub fn table(run: &RunData, results: Option<(&Results, Option<&str>)>) -> KickTa
                 run.kicks.len()
             ),
             header: vec![
-                "start (s)",
-                "duration (s)",
-                "rate (Hz)",
-                "mean v (m/s)",
-                "swing (m/s)",
+                "start\n(s)",
+                "duration\n(s)",
+                "rate\n(Hz)",
+                "mean v\n(m/s)",
+                "swing\n(m/s)",
             ],
             rows: run
                 .kicks
@@ -155,7 +155,7 @@ pub fn show(ui: &mut egui::Ui, t: &KickTable, cursor_s: f64) -> Option<f64> {
     let mut clicked = None;
     let highlight = ui.visuals().selection.bg_fill.gamma_multiply(0.6);
     let stripe = ui.visuals().faint_bg_color;
-    egui::ScrollArea::vertical()
+    egui::ScrollArea::both()
         .id_salt("kicks")
         .auto_shrink([false, false])
         .max_height((ui.available_height() - note_h).max(60.0))

@@ -221,14 +221,17 @@ pub fn grade_color(g: Grade) -> egui::Color32 {
 
 /// One device's line: its grade as a tag, its name and what it reports,
 /// wrapped to the panel's width (the panel must not grow with its text).
-fn status_line(ui: &mut egui::Ui, g: Grade, name: &str, text: String) {
+/// `None`: nothing to judge yet (grey).
+fn status_line(ui: &mut egui::Ui, g: impl Into<Option<Grade>>, name: &str, text: String) {
+    let g = g.into();
     ui.horizontal_wrapped(|ui| {
-        let tag = match g {
-            Grade::Ok => "[ok]",
-            Grade::Warn => "[warn]",
-            Grade::Bad => "[--]",
+        let (tag, color) = match g {
+            Some(Grade::Ok) => ("[ok]", grade_color(Grade::Ok)),
+            Some(Grade::Warn) => ("[warn]", grade_color(Grade::Warn)),
+            Some(Grade::Bad) => ("[--]", grade_color(Grade::Bad)),
+            None => ("[--]", egui::Color32::GRAY),
         };
-        ui.colored_label(grade_color(g), tag);
+        ui.colored_label(color, tag);
         ui.strong(name);
         ui.label(text);
     });
@@ -342,13 +345,14 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
         Some(check) => {
             let (g, why) = check.grade(fps);
             status_line(ui, g, "Sync", sync_text(check));
-            if g != Grade::Ok {
+            // Unverified, the line gives the reason already.
+            if g != Grade::Ok && check.verified {
                 figure_line(ui, "", String::new(), Some((g, why)));
             }
         }
         None => status_line(
             ui,
-            Grade::Warn,
+            None,
             "Sync",
             "checked after each run (LED)".into(),
         ),
@@ -356,7 +360,7 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
     if s.imus.is_empty() {
         status_line(
             ui,
-            Grade::Warn,
+            None,
             "IMU",
             if simulated {
                 "four simulated Shimmer3s start with each run".into()
