@@ -21,7 +21,7 @@ use poolside::ui::app::{App, Tab};
 use poolside::ui::rig::ImuStatus;
 use poolside::ui::settings::Settings;
 use std::path::{Path, PathBuf};
-use ui_helpers::{click, enabled, rig_up, wait};
+use ui_helpers::{click, enabled, wait};
 
 fn settings(root: &Path) -> Settings {
     Settings {
@@ -145,7 +145,10 @@ fn the_athlete_id_is_checked_as_it_is_typed() {
     let mut s = settings(&root);
     s.athlete_id = String::new();
     let mut h = harness_at(App::new(&egui::Context::default(), s, true), 1280.0, 800.0);
-    rig_up(&mut h);
+    // The simulated rig, given time on a loaded machine.
+    wait(&mut h, "the simulated rig", 90.0, |a| {
+        a.rig_ready() && a.status.daq_connected
+    });
     let field = athlete_field(&h).rect();
     athlete_field(&h).focus();
     h.step();
@@ -156,7 +159,11 @@ fn the_athlete_id_is_checked_as_it_is_typed() {
     let msg = h
         .query_all_by_label_contains("athlete ID 'Jane Doe' contains a space")
         .map(|n| n.rect())
-        .min_by(|a, b| a.min.y.total_cmp(&b.min.y))
+        // The one under the field (Arm's note beside the buttons says it too).
+        .min_by(|a, b| {
+            let d = |r: &egui::Rect| (r.min.y - field.max.y).abs() + (r.min.x - field.min.x).abs();
+            d(a).total_cmp(&d(b))
+        })
         .expect("no message for 'Jane Doe'");
     // Beside the field: right under it, in its column.
     assert!(
@@ -176,6 +183,7 @@ fn the_athlete_id_is_checked_as_it_is_typed() {
     h.state_mut().press(RunAction::Arm);
     steps(&mut h, 10);
     assert_eq!(h.state().run_state, RunState::Idle);
+    assert!(h.query_all_by_label_contains("Arm refused").next().is_some(), "no word of the refusal");
     // Fixed: the message goes, Arm is enabled and arms.
     athlete_field(&h).focus();
     h.step();
@@ -183,10 +191,12 @@ fn the_athlete_id_is_checked_as_it_is_typed() {
     athlete_field(&h).type_text("Jane-Doe");
     steps(&mut h, 3);
     assert_eq!(athlete_field(&h).value().as_deref(), Some("Jane-Doe"));
-    assert!(
-        h.query_all_by_label_contains("athlete ID '").next().is_none(),
-        "a stale message stayed after the fix"
-    );
+    for stale in ["athlete ID '", "Arm refused", "Arm waits"] {
+        assert!(
+            h.query_all_by_label_contains(stale).next().is_none(),
+            "a stale message '{stale}' stayed after the fix"
+        );
+    }
     assert!(enabled(&h, "Arm"));
     click(&mut h, "Arm");
     wait(&mut h, "armed", 10.0, |a| a.run_state == RunState::Armed);
@@ -361,6 +371,12 @@ fn overlay_runs_have_a_colour_key_inside_the_window() {
     let _ = std::fs::remove_dir_all(&root);
 }
 
+/// A selectable label shows its selection as "toggled" to assistive
+/// technology.
+fn selected(n: &egui_kittest::Node<'_>) -> bool {
+    n.accesskit_node().toggled() == Some(egui::accesskit::Toggled::True)
+}
+
 /// The kick review: with a result the table lists the solver's 33 kicks
 /// (not the velocity's), says so, gives times from the run's start, marks
 /// an activity over 1 with its meaning; it follows the cursor (the
@@ -424,27 +440,25 @@ fn the_kick_table_lists_the_solvers_kicks_and_follows_the_cursor() {
     h.state_mut().feedback.traces.cursor_s = 100.5 + 29.5 * 0.33;
     steps(&mut h, 6);
     let row = h.get_by_label("#30");
-    assert!(row.accesskit_node().is_selected() == Some(true), "#30 not highlighted");
+    assert!(selected(&row), "#30 not highlighted");
     let r = row.rect();
     assert!(
         r.min.y > table_bottom && r.max.y < 800.0,
         "#30 at {r:?} is not in view"
     );
-    assert_ne!(
-        h.get_by_label("#29").accesskit_node().is_selected(),
-        Some(true)
-    );
-    // A click on kick 5 moves the cursor to its start.
-    h.get_by_label("#5").scroll_to_me();
-    steps(&mut h, 2);
+    assert!(!selected(&h.get_by_label("#29")));
+    // Back in kick 7 (the table scrolls there), a click on kick 5's row
+    // moves the cursor to its start.
+    h.state_mut().feedback.traces.cursor_s = 100.5 + 6.5 * 0.33;
+    steps(&mut h, 6);
+    assert!(selected(&h.get_by_label("#7")));
+    let r5 = h.get_by_label("#5").rect();
+    assert!(r5.min.y > table_bottom && r5.max.y < 800.0, "#5 at {r5:?}");
     h.get_by_label("#5").click();
     steps(&mut h, 3);
     let c = h.state().feedback.traces.cursor_s;
     assert!((c - (100.5 + 4.0 * 0.33)).abs() < 1e-9, "cursor at {c}");
-    assert_eq!(
-        h.get_by_label("#5").accesskit_node().is_selected(),
-        Some(true)
-    );
+    assert!(selected(&h.get_by_label("#5")));
     drop(h);
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -970,6 +970,21 @@ impl Signals {
 mod tests {
     use super::*;
 
+    /// The one athlete-ID rule says what is wrong and how to fix it.
+    #[test]
+    fn athlete_id_messages_name_the_fault_and_a_fix() {
+        let msg = |id: &str| validate_athlete_id(id).unwrap_err().to_string();
+        assert!(validate_athlete_id("A7").is_ok() && validate_athlete_id("Jane-Doe").is_ok());
+        let m = msg("Jane Doe");
+        assert!(m.contains("contains a space") && m.contains("'Jane-Doe'"), "{m}");
+        assert!(msg("").contains("is empty"));
+        assert!(msg(&"x".repeat(33)).contains("has 33 characters"));
+        assert!(msg("Zoë").contains("contains 'ë'"), "{}", msg("Zoë"));
+        assert!(msg("a/b").contains("'a-b'"));
+        assert!(msg("a\u{1b}[2J").contains("a control character"));
+        assert!(!msg("a\u{1b}[2J").contains('\u{1b}'), "the message carries an ESC");
+    }
+
     fn tmp(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("poolside-store-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);

@@ -25,6 +25,10 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// What a press refused for the run form says (and how it is found again
+/// to be dropped once the form is fixed).
+const REFUSED: &str = "refused (run form)";
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Tab {
     Operator,
@@ -310,7 +314,7 @@ impl App {
             // log says so only for a press the buttons did not allow).
             RunAction::Arm | RunAction::Trigger if operator::arm_blocker(&self.settings).is_some() => {
                 let why = operator::arm_blocker(&self.settings).unwrap_or_default();
-                self.error(format!("{} refused: {why}", a.label()));
+                self.error(format!("{} {REFUSED}: {why}", a.label()));
             }
             RunAction::Arm => rig.send(RigCmd::Arm),
             RunAction::Trigger => {
@@ -326,6 +330,14 @@ impl App {
             }
             RunAction::Reset => rig.send(RigCmd::Reset),
             RunAction::CountdownDone | RunAction::MeanWindow => {}
+        }
+    }
+
+    /// A refusal's message goes once the form is fixed: it would be
+    /// stale.
+    fn drop_fixed_refusals(&mut self) {
+        if operator::arm_blocker(&self.settings).is_none() {
+            self.messages.retain(|(_, m)| !m.contains(REFUSED));
         }
     }
 
@@ -507,6 +519,7 @@ impl App {
         let started = Instant::now();
         let ctx = ui.ctx().clone();
         self.rig_events();
+        self.drop_fixed_refusals();
         self.stop_signal(&ctx);
         // Runs open in the background whichever tab is up.
         self.feedback.poll(&ctx);

@@ -419,9 +419,9 @@ pub fn show(ui: &mut egui::Ui, o: &mut OverlayState, cx: &mut PanelCtx, runs: &[
             )
             .wrap(),
         );
+        // Wider than the screen (many runs): scrolled, never cut off.
         egui::ScrollArea::horizontal()
             .id_salt("overlay-tables")
-            .max_height(ui.available_height() * 0.4)
             .show(ui, |ui| tables(ui, o, target));
         // The colour key, always in view above the plots (the plots'
         // legends may be hidden or cover one another).
