@@ -185,8 +185,17 @@ impl FitLimits {
     /// The limits for a DAQ sampling at `daq_rate_hz` beside a camera at
     /// `camera_fps` (50 fps when unknown or not finite).
     pub fn for_instruments(daq_rate_hz: f64, camera_fps: f64) -> Self {
-        let frame_s = 1.0 / if camera_fps.is_finite() && camera_fps > 1.0 { camera_fps } else { 50.0 };
-        let rate = if daq_rate_hz.is_finite() && daq_rate_hz > 1.0 { daq_rate_hz } else { 1000.0 };
+        let frame_s = 1.0
+            / if camera_fps.is_finite() && camera_fps > 1.0 {
+                camera_fps
+            } else {
+                50.0
+            };
+        let rate = if daq_rate_hz.is_finite() && daq_rate_hz > 1.0 {
+            daq_rate_hz
+        } else {
+            1000.0
+        };
         let buffer_s = DAQ_DEVICE_BUFFER_SAMPLES / rate;
         Self {
             rms_ok_s: 0.25 * frame_s,
@@ -219,13 +228,21 @@ impl FitLimits {
             _ if m >= r => format!(
                 "largest delay {:.0} ms over {:.0} ms: the host reads the DAQ late (the box holds {:.0} ms; beyond it samples are lost)",
                 max_s * 1e3,
-                (if m == Grade::Bad { self.max_warn_s } else { self.max_ok_s }) * 1e3,
+                (if m == Grade::Bad {
+                    self.max_warn_s
+                } else {
+                    self.max_ok_s
+                }) * 1e3,
                 self.max_warn_s * 2e3
             ),
             _ => format!(
                 "delay rms {:.1} ms over {:.0} ms: the link batches or stalls (a camera frame is {:.0} ms)",
                 rms_s * 1e3,
-                (if r == Grade::Bad { self.rms_warn_s } else { self.rms_ok_s }) * 1e3,
+                (if r == Grade::Bad {
+                    self.rms_warn_s
+                } else {
+                    self.rms_ok_s
+                }) * 1e3,
                 self.rms_warn_s * 1e3
             ),
         };

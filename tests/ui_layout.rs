@@ -83,7 +83,11 @@ fn imu_lines(s: &mut poolside::ui::rig::DeviceStatus) {
 fn the_operator_side_panel_holds_its_width_at_1280() {
     let root = common::scratch("uil-side");
     let (w, hh) = (1280.0, 800.0);
-    let mut h = harness_at(App::new(&egui::Context::default(), settings(&root), false), w, hh);
+    let mut h = harness_at(
+        App::new(&egui::Context::default(), settings(&root), false),
+        w,
+        hh,
+    );
     steps(&mut h, 6);
     let before = rect_of(&h, "Calibrate").min.x;
     imu_lines(&mut h.state_mut().status);
@@ -183,7 +187,12 @@ fn the_athlete_id_is_checked_as_it_is_typed() {
     h.state_mut().press(RunAction::Arm);
     steps(&mut h, 10);
     assert_eq!(h.state().run_state, RunState::Idle);
-    assert!(h.query_all_by_label_contains("Arm refused").next().is_some(), "no word of the refusal");
+    assert!(
+        h.query_all_by_label_contains("Arm refused")
+            .next()
+            .is_some(),
+        "no word of the refusal"
+    );
     // Fixed: the message goes, Arm is enabled and arms.
     athlete_field(&h).focus();
     h.step();
@@ -220,7 +229,8 @@ fn clock_fit_and_sync_show_their_grade() {
     let mut h = harness_at(app, 1280.0, 800.0);
     steps(&mut h, 3);
     let count = |h: &Harness<'static, App>, l: &str| h.query_all_by_label(l).count();
-    let has = |h: &Harness<'static, App>, l: &str| h.query_all_by_label_contains(l).next().is_some();
+    let has =
+        |h: &Harness<'static, App>, l: &str| h.query_all_by_label_contains(l).next().is_some();
     assert_eq!(count(&h, "bad"), 1, "the clock fit's grade");
     assert_eq!(count(&h, "ok"), 0);
     assert!(has(&h, "largest delay 806 ms over 256 ms"));
@@ -328,10 +338,14 @@ fn overlay_runs_have_a_colour_key_inside_the_window() {
     let mut app = App::new(&egui::Context::default(), settings(&root), false);
     app.tab = Tab::Overlay;
     let mut h = harness_at(app, w, hh);
-    wait(&mut h, "the run list", 10.0, |a| a.browser.entries.len() == 3);
+    wait(&mut h, "the run list", 10.0, |a| {
+        a.browser.entries.len() == 3
+    });
     h.state_mut().overlay.selected = dirs.clone();
     click(&mut h, "Overlay the ticked runs");
-    wait(&mut h, "aligned runs", 10.0, |a| a.overlay.aligned.len() == 3);
+    wait(&mut h, "aligned runs", 10.0, |a| {
+        a.overlay.aligned.len() == 3
+    });
     h.get_by_label("Solver results of these runs").click();
     steps(&mut h, 4);
     for id in ids {
@@ -364,7 +378,10 @@ fn overlay_runs_have_a_colour_key_inside_the_window() {
             .is_some()
     );
     // The results table's last figure row is inside the window too.
-    let last = poolside::run::results::Figure::HEADLINE.last().unwrap().label();
+    let last = poolside::run::results::Figure::HEADLINE
+        .last()
+        .unwrap()
+        .label();
     let r = rect_of(&h, last);
     assert!(inside(r, w, hh), "{last} at {r:?}");
     drop(h);

@@ -406,7 +406,10 @@ pub fn validate_athlete_id(id: &str) -> Result<(), StoreError> {
         "is empty".to_string()
     } else if id.chars().count() > 32 {
         format!("has {} characters", id.chars().count())
-    } else if let Some(c) = id.chars().find(|c| !(c.is_ascii_alphanumeric() || *c == '-')) {
+    } else if let Some(c) = id
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || *c == '-'))
+    {
         let name = match c {
             ' ' => "a space".to_string(),
             c if c.is_control() => "a control character".to_string(),
@@ -976,13 +979,19 @@ mod tests {
         let msg = |id: &str| validate_athlete_id(id).unwrap_err().to_string();
         assert!(validate_athlete_id("A7").is_ok() && validate_athlete_id("Jane-Doe").is_ok());
         let m = msg("Jane Doe");
-        assert!(m.contains("contains a space") && m.contains("'Jane-Doe'"), "{m}");
+        assert!(
+            m.contains("contains a space") && m.contains("'Jane-Doe'"),
+            "{m}"
+        );
         assert!(msg("").contains("is empty"));
         assert!(msg(&"x".repeat(33)).contains("has 33 characters"));
         assert!(msg("Zoë").contains("contains 'ë'"), "{}", msg("Zoë"));
         assert!(msg("a/b").contains("'a-b'"));
         assert!(msg("a\u{1b}[2J").contains("a control character"));
-        assert!(!msg("a\u{1b}[2J").contains('\u{1b}'), "the message carries an ESC");
+        assert!(
+            !msg("a\u{1b}[2J").contains('\u{1b}'),
+            "the message carries an ESC"
+        );
     }
 
     fn tmp(name: &str) -> PathBuf {

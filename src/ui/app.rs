@@ -312,7 +312,9 @@ impl App {
             // Refused, as the buttons are disabled, while the form holds a
             // value the run cannot be saved with (the field shows why; the
             // log says so only for a press the buttons did not allow).
-            RunAction::Arm | RunAction::Trigger if operator::arm_blocker(&self.settings).is_some() => {
+            RunAction::Arm | RunAction::Trigger
+                if operator::arm_blocker(&self.settings).is_some() =>
+            {
                 let why = operator::arm_blocker(&self.settings).unwrap_or_default();
                 self.error(format!("{} {REFUSED}: {why}", a.label()));
             }
@@ -699,7 +701,10 @@ impl App {
             if !name.is_empty()
                 && let Err(e) = crate::run::store::validate_session_name(name)
             {
-                ui.colored_label(operator::grade_color(crate::clock::Grade::Bad), e.to_string());
+                ui.colored_label(
+                    operator::grade_color(crate::clock::Grade::Bad),
+                    e.to_string(),
+                );
             }
             ui.checkbox(&mut self.settings.simulate, "simulated devices");
             ui.checkbox(&mut self.settings.auto_solve, "solve each run after Stop");

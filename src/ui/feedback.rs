@@ -402,43 +402,43 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
     ui.horizontal_top(|ui| {
         let summary_w = (ui.available_width() * 0.32).clamp(200.0, 300.0);
         ui.vertical(|ui| {
-        ui.set_width(summary_w);
-        ui.strong("Mean and spread");
-        let s = &run.meta.summary;
-        let f = traces::figure;
-        egui::Grid::new("fb-summary").num_columns(2).show(ui, |ui| {
-            let v = (s.mean_velocity_m_s, s.sd_velocity_m_s);
-            traces::mean_sd_row(ui, "velocity (run)", v, 3, "m/s");
-            ui.label("min / max");
-            ui.label(format!(
-                "{} / {} m/s",
-                f(s.min_velocity_m_s, 3),
-                f(s.max_velocity_m_s, 3)
-            ));
-            ui.end_row();
-            ui.label("distance");
-            ui.label(format!("{} m", f(s.distance_m, 2)));
-            ui.end_row();
-            let force = (s.mean_force_n, s.sd_force_n);
-            traces::mean_sd_row(ui, "force (run)", force, 1, "N");
-        });
-        if let Some(st) = &fb.traces.stats {
-            ui.strong("Mean window");
-            traces::stats_grid(ui, st);
-        }
-        imu_note(ui, run);
+            ui.set_width(summary_w);
+            ui.strong("Mean and spread");
+            let s = &run.meta.summary;
+            let f = traces::figure;
+            egui::Grid::new("fb-summary").num_columns(2).show(ui, |ui| {
+                let v = (s.mean_velocity_m_s, s.sd_velocity_m_s);
+                traces::mean_sd_row(ui, "velocity (run)", v, 3, "m/s");
+                ui.label("min / max");
+                ui.label(format!(
+                    "{} / {} m/s",
+                    f(s.min_velocity_m_s, 3),
+                    f(s.max_velocity_m_s, 3)
+                ));
+                ui.end_row();
+                ui.label("distance");
+                ui.label(format!("{} m", f(s.distance_m, 2)));
+                ui.end_row();
+                let force = (s.mean_force_n, s.sd_force_n);
+                traces::mean_sd_row(ui, "force (run)", force, 1, "N");
+            });
+            if let Some(st) = &fb.traces.stats {
+                ui.strong("Mean window");
+                traces::stats_grid(ui, st);
+            }
+            imu_note(ui, run);
         });
         ui.separator();
         ui.vertical(|ui| {
-        let res = fb
-            .results
-            .current()
-            .map(|s| (&s.results, s.label.as_deref()));
-        let table = super::kicks::table(run, res);
-        if let Some(t) = super::kicks::show(ui, &table, fb.traces.cursor_s) {
-            fb.traces.cursor_s = t;
-            fb.playing = false;
-        }
+            let res = fb
+                .results
+                .current()
+                .map(|s| (&s.results, s.label.as_deref()));
+            let table = super::kicks::table(run, res);
+            if let Some(t) = super::kicks::show(ui, &table, fb.traces.cursor_s) {
+                fb.traces.cursor_s = t;
+                fb.playing = false;
+            }
         });
     });
 }

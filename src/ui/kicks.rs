@@ -155,57 +155,88 @@ pub fn show(ui: &mut egui::Ui, t: &KickTable, cursor_s: f64) -> Option<f64> {
     let mut clicked = None;
     let highlight = ui.visuals().selection.bg_fill.gamma_multiply(0.6);
     let stripe = ui.visuals().faint_bg_color;
+    // Fixed column widths: the header stays above the scrolled rows and
+    // lines up with them.
+    let widths: Vec<f32> = std::iter::once(44.0)
+        .chain(
+            t.header
+                .iter()
+                .map(|h| if h.contains("activity") { 112.0 } else { 74.0 }),
+        )
+        .collect();
+    let row_h = ui.text_style_height(&egui::TextStyle::Body) + 4.0;
+    let cells = |ui: &mut egui::Ui, add: &mut dyn FnMut(usize, &mut egui::Ui)| {
+        ui.horizontal(|ui| {
+            ui.spacing_mut().item_spacing.x = 0.0;
+            for (j, w) in widths.iter().enumerate() {
+                ui.allocate_ui_with_layout(
+                    egui::vec2(*w, row_h),
+                    egui::Layout::left_to_right(egui::Align::Center),
+                    |ui| {
+                        ui.set_width(*w);
+                        add(j, ui);
+                    },
+                );
+            }
+        })
+        .response
+        .rect
+    };
+    cells(ui, &mut |j, ui: &mut egui::Ui| {
+        let h = if j == 0 { "#" } else { t.header[j - 1] };
+        ui.add(egui::Label::new(egui::RichText::new(h).strong()).wrap());
+    });
     egui::ScrollArea::both()
         .id_salt("kicks")
         .auto_shrink([false, false])
         .max_height((ui.available_height() - note_h).max(60.0))
         .show(ui, |ui| {
-            let cur_row = cur.map(|i| i + 1);
-            egui::Grid::new("kick-table")
-                .num_columns(t.header.len() + 1)
-                .with_row_color(move |row, _| {
-                    if Some(row) == cur_row {
-                        Some(highlight)
-                    } else {
-                        (row % 2 == 0 && row > 0).then_some(stripe)
-                    }
-                })
-                .show(ui, |ui| {
-                    ui.strong("#");
-                    for h in &t.header {
-                        ui.strong(*h);
-                    }
-                    ui.end_row();
-                    for (i, k) in t.rows.iter().enumerate() {
-                        let is_cur = cur == Some(i);
+            for (i, k) in t.rows.iter().enumerate() {
+                let is_cur = cur == Some(i);
+                let bg = ui.painter().add(egui::Shape::Noop);
+                let n = k.cells.len();
+                let mut row_resp = None;
+                let rect = cells(ui, &mut |j, ui: &mut egui::Ui| {
+                    if j == 0 {
                         let r = ui
                             .selectable_label(is_cur, format!("#{}", i + 1))
                             .on_hover_text("move the cursor to this kick's start");
                         if r.clicked() {
                             clicked = Some(k.start_s);
                         }
-                        if is_cur && entered {
-                            r.scroll_to_me(Some(egui::Align::Center));
-                        }
-                        let n = k.cells.len();
-                        for (j, c) in k.cells.iter().enumerate() {
-                            let mut text = egui::RichText::new(c);
-                            if is_cur {
-                                text = text.strong();
-                            }
-                            if j + 1 == n && k.over_strength {
-                                text = text.color(super::verdict::INVALID_COLOR);
-                            }
-                            if ui
-                                .add(egui::Label::new(text).sense(egui::Sense::click()))
-                                .clicked()
-                            {
-                                clicked = Some(k.start_s);
-                            }
-                        }
-                        ui.end_row();
+                        row_resp = Some(r);
+                        return;
+                    }
+                    let mut text = egui::RichText::new(&k.cells[j - 1]);
+                    if is_cur {
+                        text = text.strong();
+                    }
+                    if j == n && k.over_strength {
+                        text = text.color(super::verdict::INVALID_COLOR);
+                    }
+                    if ui
+                        .add(egui::Label::new(text).sense(egui::Sense::click()))
+                        .clicked()
+                    {
+                        clicked = Some(k.start_s);
                     }
                 });
+                let fill = if is_cur {
+                    Some(highlight)
+                } else {
+                    (i % 2 == 1).then_some(stripe)
+                };
+                if let Some(c) = fill {
+                    ui.painter()
+                        .set(bg, egui::epaint::RectShape::filled(rect, 2.0, c));
+                }
+                if is_cur
+                    && entered
+                    && let Some(r) = row_resp
+                {
+                    r.scroll_to_me(Some(egui::Align::Center));
+                }
+            }
         });
     if t.has_activity {
         ui.add(egui::Label::new(egui::RichText::new(ACTIVITY_NOTE).small()).wrap());

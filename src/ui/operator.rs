@@ -187,8 +187,7 @@ fn run_button(ui: &mut egui::Ui, cx: &PanelCtx, a: RunAction) -> bool {
     let blocked = matches!(a, RunAction::Arm | RunAction::Trigger)
         .then(|| arm_blocker(cx.settings))
         .flatten();
-    let enabled =
-        cx.rig_ready && cx.busy.is_none() && cx.run_state.allows(a) && blocked.is_none();
+    let enabled = cx.rig_ready && cx.busy.is_none() && cx.run_state.allows(a) && blocked.is_none();
     let b = egui::Button::new(egui::RichText::new(a.label()).size(16.0))
         .min_size(egui::vec2(96.0, 32.0));
     let r = ui.add_enabled(enabled, b);
@@ -263,11 +262,21 @@ fn figure_line(ui: &mut egui::Ui, key: &str, value: String, judged: Option<(Grad
     }
 }
 
+/// The camera's frame rate for the timing limits: the one it was set to,
+/// else the measured one, else 50 fps.
+fn camera_fps(s: &DeviceStatus) -> f64 {
+    match s.camera_nominal_fps {
+        Some(f) if f > 1.0 => f,
+        _ if s.camera_fps > 1.0 => s.camera_fps,
+        _ => 50.0,
+    }
+}
+
 /// The DAQ clock fit's grade, when there is a fit (the instruments'
 /// limits: [`FitLimits::for_instruments`]).
 pub fn clock_fit_grade(s: &DeviceStatus) -> Option<(Grade, String)> {
     let (rms, max) = (s.clock_residual_rms_ms?, s.clock_residual_max_ms?);
-    let fps = if s.camera_fps > 1.0 { s.camera_fps } else { 50.0 };
+    let fps = camera_fps(s);
     Some(FitLimits::for_instruments(s.daq_rate_hz, fps).judge(rms * 1e-3, max * 1e-3))
 }
 
@@ -283,7 +292,7 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
         v.map(|x| format!("{x:.2} ms"))
             .unwrap_or_else(|| "–".into())
     };
-    let fps = if s.camera_fps > 1.0 { s.camera_fps } else { 50.0 };
+    let fps = camera_fps(s);
     status_line(
         ui,
         ok_or_bad(s.daq_connected),
@@ -350,12 +359,7 @@ pub fn device_status(ui: &mut egui::Ui, s: &DeviceStatus, simulated: bool) {
                 figure_line(ui, "", String::new(), Some((g, why)));
             }
         }
-        None => status_line(
-            ui,
-            None,
-            "Sync",
-            "checked after each run (LED)".into(),
-        ),
+        None => status_line(ui, None, "Sync", "checked after each run (LED)".into()),
     }
     if s.imus.is_empty() {
         status_line(
@@ -491,7 +495,9 @@ fn run_form(ui: &mut egui::Ui, cx: &mut PanelCtx) {
                 if let Some(p) = &problem {
                     ui.add(
                         egui::Label::new(
-                            egui::RichText::new(p).color(grade_color(Grade::Bad)).small(),
+                            egui::RichText::new(p)
+                                .color(grade_color(Grade::Bad))
+                                .small(),
                         )
                         .wrap(),
                     );
@@ -546,9 +552,7 @@ fn run_form(ui: &mut egui::Ui, cx: &mut PanelCtx) {
             ui.end_row();
         });
     });
-    ui.add(
-        egui::Label::new(format!("Session: {}", cx.settings.session_dir().display())).wrap(),
-    );
+    ui.add(egui::Label::new(format!("Session: {}", cx.settings.session_dir().display())).wrap());
 }
 
 /// A failed write in the last run (red, until the next run starts), and

@@ -258,17 +258,19 @@ impl OverlayState {
             .loaded
             .iter()
             .enumerate()
-            .filter_map(|(k, r)| match align(&r.run_id, &r.sig, self.align_on, mark_m) {
-                Ok(mut a) => {
-                    a.label = self.labels.get(k).cloned().unwrap_or_default();
-                    a.color = color_of(k);
-                    Some(a)
-                }
-                Err(e) => {
-                    errs.push(e);
-                    None
-                }
-            })
+            .filter_map(
+                |(k, r)| match align(&r.run_id, &r.sig, self.align_on, mark_m) {
+                    Ok(mut a) => {
+                        a.label = self.labels.get(k).cloned().unwrap_or_default();
+                        a.color = color_of(k);
+                        Some(a)
+                    }
+                    Err(e) => {
+                        errs.push(e);
+                        None
+                    }
+                },
+            )
             .collect();
         self.ranking = race(&self.aligned, target_m);
         if !errs.is_empty() {
@@ -460,7 +462,12 @@ fn tables(ui: &mut egui::Ui, o: &OverlayState, target: f64) {
                     (Some(t), Some(f)) => format!("+{:.3} s", t - f),
                     _ => "–".into(),
                 });
-                match o.loaded.iter().find(|l| &l.run_id == id).and_then(|l| l.results.as_ref()) {
+                match o
+                    .loaded
+                    .iter()
+                    .find(|l| &l.run_id == id)
+                    .and_then(|l| l.results.as_ref())
+                {
                     Some(v) => {
                         ui.colored_label(super::verdict::color(v.verdict()), v.verdict().as_str())
                             .on_hover_text(super::verdict::line(v));
@@ -596,11 +603,31 @@ mod tests {
     #[test]
     fn runs_are_labelled_by_athlete_and_description() {
         let runs = [
-            loaded("2026-December-18_Athlete_DEMO_001", "DEMO", "UUS T2 trial", 1),
-            loaded("2026-December-18_Athlete_DEMO_002", "DEMO", "UUS T1 trial", 2),
-            loaded("2026-December-18_Athlete_DEMO_003", "DEMO", "UUS T1 trial", 3),
+            loaded(
+                "2026-December-18_Athlete_DEMO_001",
+                "DEMO",
+                "UUS T2 trial",
+                1,
+            ),
+            loaded(
+                "2026-December-18_Athlete_DEMO_002",
+                "DEMO",
+                "UUS T1 trial",
+                2,
+            ),
+            loaded(
+                "2026-December-18_Athlete_DEMO_003",
+                "DEMO",
+                "UUS T1 trial",
+                3,
+            ),
             loaded("R-x", "", "", 4),
-            loaded("R-y", "A2", "a description far longer than any key can show", 5),
+            loaded(
+                "R-y",
+                "A2",
+                "a description far longer than any key can show",
+                5,
+            ),
         ];
         let l = run_labels(&runs);
         assert_eq!(l[0], "DEMO · UUS T2 trial");

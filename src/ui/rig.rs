@@ -76,6 +76,9 @@ pub struct DeviceStatus {
     pub camera: Option<String>,
     pub camera_error: Option<String>,
     pub camera_fps: f64,
+    /// The frame rate the camera was set to (its frame period sets the
+    /// timing limits; the measured rate falls on a loaded machine).
+    pub camera_nominal_fps: Option<f64>,
     pub camera_frames: u64,
     pub calibration: String,
     pub calibration_nominal: bool,
@@ -374,6 +377,7 @@ impl Worker {
                         c.source, c.width, c.height, c.fps, c.format
                     )
                 });
+                s.camera_nominal_fps = l.camera.as_ref().map(|c| c.fps as f64);
                 s.camera_error = l.camera_error.clone();
                 s.camera_frames = l.video_frames_seen;
                 s.last_warning = l.last_warning.clone();

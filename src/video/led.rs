@@ -28,13 +28,20 @@ impl SyncCheck {
     /// does not verify), bad beyond or when not verified.
     pub fn grade(&self, camera_fps: f64) -> (crate::clock::Grade, String) {
         use crate::clock::Grade;
-        let frame_ms =
-            1e3 / if camera_fps.is_finite() && camera_fps > 1.0 { camera_fps } else { 50.0 };
+        let frame_ms = 1e3
+            / if camera_fps.is_finite() && camera_fps > 1.0 {
+                camera_fps
+            } else {
+                50.0
+            };
         if !self.verified {
             return (Grade::Bad, self.reason.clone());
         }
         let Some(sd) = self.offset_sd_ms else {
-            return (Grade::Warn, "verified, but the offset's spread is unknown".into());
+            return (
+                Grade::Warn,
+                "verified, but the offset's spread is unknown".into(),
+            );
         };
         let (ok, warn) = (0.1 * frame_ms, 0.25 * frame_ms);
         let g = crate::clock::grade(sd, ok, warn);
