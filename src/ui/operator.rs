@@ -878,23 +878,23 @@ fn last_run_view(
         });
         return;
     };
-    ui.horizontal(|ui| {
+    // Wrapped (a sync reason is long); the sync in its grade's colour.
+    ui.horizontal_wrapped(|ui| {
         ui.strong(format!("Last run: {}", run.meta.run_id));
         let m = &run.meta.summary;
         ui.label(format!(
-            "mean velocity {} m/s · distance {} m · {}",
+            "mean velocity {} m/s · distance {} m ·",
             m.mean_velocity_m_s
                 .map(|v| format!("{v:.3}"))
                 .unwrap_or_else(|| "–".into()),
             m.distance_m
                 .map(|v| format!("{v:.2}"))
                 .unwrap_or_else(|| "–".into()),
-            if run.meta.sync.verified {
-                "sync verified"
-            } else {
-                &run.meta.sync.reason
-            }
         ));
+        let fps = run.meta.video.as_ref().map_or(50.0, |v| v.fps_nominal);
+        let (g, why) = run.meta.sync.grade(fps);
+        ui.colored_label(grade_color(g), sync_text(&run.meta.sync))
+            .on_hover_text(why);
     });
     let dir = run.dir.clone();
     let mut review = false;

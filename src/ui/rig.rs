@@ -377,7 +377,7 @@ impl Worker {
                         c.source, c.width, c.height, c.fps, c.format
                     )
                 });
-                s.camera_nominal_fps = l.camera.as_ref().map(|c| c.fps as f64);
+                s.camera_nominal_fps = l.camera.as_ref().map(|c| c.fps);
                 s.camera_error = l.camera_error.clone();
                 s.camera_frames = l.video_frames_seen;
                 s.last_warning = l.last_warning.clone();
