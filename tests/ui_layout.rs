@@ -76,13 +76,21 @@ fn imu_lines(s: &mut poolside::ui::rig::DeviceStatus) {
     );
 }
 
-/// Point 6: at 1280×800 the side panel's width is the same before and
+/// Point 6: at 1280×800 (and 1920×1080) the side panel's width is the same before and
 /// after the IMU lines appear and within its bounds; its lines stay inside
 /// it; the run buttons and "auto flash" are inside the window.
 #[test]
 fn the_operator_side_panel_holds_its_width_at_1280() {
-    let root = common::scratch("uil-side");
-    let (w, hh) = (1280.0, 800.0);
+    side_panel_holds_at(1280.0, 800.0);
+}
+
+#[test]
+fn the_operator_side_panel_holds_its_width_at_1920() {
+    side_panel_holds_at(1920.0, 1080.0);
+}
+
+fn side_panel_holds_at(w: f32, hh: f32) {
+    let root = common::scratch(&format!("uil-side-{w}"));
     let mut h = harness_at(
         App::new(&egui::Context::default(), settings(&root), false),
         w,
@@ -127,7 +135,7 @@ fn the_operator_side_panel_holds_its_width_at_1280() {
         "auto flash",
     ] {
         let r = rect_of(&h, b);
-        assert!(inside(r, w, hh), "{b} at {r:?} is cut off at 1280×800");
+        assert!(inside(r, w, hh), "{b} at {r:?} is cut off at {w}×{hh}");
     }
     drop(h);
     let _ = std::fs::remove_dir_all(&root);
@@ -312,10 +320,19 @@ fn synthetic_run(session: &Path, name: &str, v: f64, number: u32) -> PathBuf {
 /// Point 6: the overlay names runs by athlete and description, not by
 /// their folders, and every run's colour swatch and label (in the key
 /// above the plots, the race table and the solver results' header) lies
-/// inside the 1280×800 window.
+/// inside the window, at 1280×800 and 1920×1080.
 #[test]
 fn overlay_runs_have_a_colour_key_inside_the_window() {
-    let root = common::scratch("uil-overlay");
+    overlay_key_inside(1280.0, 800.0);
+}
+
+#[test]
+fn overlay_runs_have_a_colour_key_inside_the_window_at_1920() {
+    overlay_key_inside(1920.0, 1080.0);
+}
+
+fn overlay_key_inside(w: f32, hh: f32) {
+    let root = common::scratch(&format!("uil-overlay-{w}"));
     let session = root.join("2026-01-01_s");
     let ids = [
         "2026-December-18_Athlete_A1_001",
@@ -334,7 +351,6 @@ fn overlay_runs_have_a_colour_key_inside_the_window() {
         ..Default::default()
     };
     std::fs::write(dirs[0].join("results.json"), r.to_json_pretty()).unwrap();
-    let (w, hh) = (1280.0, 800.0);
     let mut app = App::new(&egui::Context::default(), settings(&root), false);
     app.tab = Tab::Overlay;
     let mut h = harness_at(app, w, hh);
