@@ -190,8 +190,12 @@ pub fn run_labels(runs: &[LoadedRun]) -> Vec<String> {
         })
         .collect();
     // Still the same (equal numbers across sessions): the run id.
-    for i in 0..out.len() {
-        if out.iter().filter(|x| **x == out[i]).count() > 1 {
+    let twice: Vec<bool> = out
+        .iter()
+        .map(|l| out.iter().filter(|x| *x == l).count() > 1)
+        .collect();
+    for (i, t) in twice.into_iter().enumerate() {
+        if t {
             out[i] = runs[i].run_id.clone();
         }
     }
