@@ -319,7 +319,8 @@ fn overlay_of_three_runs_names_the_first_to_15_m() {
     wait(&mut h, "the run list", 10.0, |a| {
         a.browser.entries.len() == 3
     });
-    for n in ["R-slow", "R-fast", "R-mid"] {
+    // The list names runs by athlete and description ("v 1.6").
+    for n in ["v 1.6 ·", "v 2 ·", "v 1.8 ·"] {
         h.get_by_label_contains(n).click();
         h.step();
     }
