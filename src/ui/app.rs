@@ -25,6 +25,10 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// What a press refused for the run form says (and how it is found again
+/// to be dropped once the form is fixed).
+const REFUSED: &str = "refused (run form)";
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Tab {
     Operator,
@@ -311,14 +315,17 @@ impl App {
         match a {
             RunAction::Calibrate => self.tab = Tab::Calibration,
             RunAction::AcquireZero => rig.send(RigCmd::AcquireZero(self.settings.zero_s)),
+            // Refused, as the buttons are disabled, while the form holds a
+            // value the run cannot be saved with (the field shows why; the
+            // log says so only for a press the buttons did not allow).
+            RunAction::Arm | RunAction::Trigger
+                if operator::arm_blocker(&self.settings).is_some() =>
+            {
+                let why = operator::arm_blocker(&self.settings).unwrap_or_default();
+                self.error(format!("{} {REFUSED}: {why}", a.label()));
+            }
             RunAction::Arm => rig.send(RigCmd::Arm),
             RunAction::Trigger => {
-                if let Err(e) =
-                    crate::run::store::validate_athlete_id(self.settings.athlete_id.trim())
-                {
-                    self.error(e.to_string());
-                    return;
-                }
                 rig.send(RigCmd::AutoLed(self.settings.auto_led));
                 rig.send(RigCmd::Trigger {
                     countdown_s: self.settings.countdown_s,
@@ -331,6 +338,14 @@ impl App {
             }
             RunAction::Reset => rig.send(RigCmd::Reset),
             RunAction::CountdownDone | RunAction::MeanWindow => {}
+        }
+    }
+
+    /// A refusal's message goes once the form is fixed: it would be
+    /// stale.
+    fn drop_fixed_refusals(&mut self) {
+        if operator::arm_blocker(&self.settings).is_none() {
+            self.messages.retain(|(_, m)| !m.contains(REFUSED));
         }
     }
 
@@ -512,6 +527,7 @@ impl App {
         let started = Instant::now();
         let ctx = ui.ctx().clone();
         self.rig_events();
+        self.drop_fixed_refusals();
         self.stop_signal(&ctx);
         // Runs open in the background whichever tab is up.
         self.feedback.poll(&ctx);
@@ -696,6 +712,16 @@ impl App {
             }
             ui.label("Session");
             ui.text_edit_singleline(&mut self.settings.session_name);
+            // Checked as typed, with the rule Restart devices applies.
+            let name = self.settings.session_name.trim();
+            if !name.is_empty()
+                && let Err(e) = crate::run::store::validate_session_name(name)
+            {
+                ui.colored_label(
+                    operator::grade_color(crate::clock::Grade::Bad),
+                    e.to_string(),
+                );
+            }
             ui.checkbox(&mut self.settings.simulate, "simulated devices");
             ui.checkbox(&mut self.settings.auto_solve, "solve each run after Stop");
             ui.label("DAQ port");
