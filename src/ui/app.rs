@@ -544,6 +544,10 @@ impl App {
                 }
                 ui.separator();
                 ui.toggle_value(&mut self.athlete.open, "Athlete screen");
+                if self.athlete.open {
+                    ui.checkbox(&mut self.athlete.here, "in this window")
+                        .on_hover_text("show the athlete screen here instead of the tab (one screen on the deck); untick to see the tabs again");
+                }
                 ui.toggle_value(&mut self.settings.show_debug, "Debug");
             });
         });
@@ -560,42 +564,47 @@ impl App {
                 self.devices_settings(ui);
             }
         });
-        egui::CentralPanel::default().show(ui, |ui| match self.tab {
-            Tab::Operator => {
-                let feed = OperatorFeed {
-                    live: self.res.live.as_deref(),
-                    imu_live: self.imu_live.as_ref(),
-                    has_last_run: self.last_run.is_some(),
-                    last_run: self.last_run_data.as_ref(),
-                    countdown_until: self.countdown_until,
-                    recording_since: self.recording_since,
-                    write_failure: self.write_failure.as_ref(),
-                };
-                operator::show(ui, &mut self.operator, &mut panel_ctx!(self), feed)
-            }
-            Tab::Calibration => calibration::show(ui, &mut self.calib, &mut panel_ctx!(self)),
-            Tab::Feedback => feedback::show(ui, &mut self.feedback, &mut panel_ctx!(self)),
-            Tab::Compare => super::compare::show(
-                ui,
-                &mut self.compare,
-                &mut self.feedback,
-                &mut panel_ctx!(self),
-                &self.browser.entries,
-            ),
-            Tab::Overlay => overlay::show(
-                ui,
-                &mut self.overlay,
-                &mut panel_ctx!(self),
-                &self.browser.entries,
-            ),
-            Tab::Digitise => super::digitiser::show(
-                ui,
-                &mut self.digitiser,
-                self.feedback.run.as_ref(),
-                self.feedback.frames.as_mut(),
-            ),
-            Tab::Browser => browser::show(ui, &mut self.browser, &mut panel_ctx!(self)),
-        });
+        if self.athlete.open && self.athlete.here {
+            let (st, feed) = self.athlete_feed(&ctx);
+            egui::CentralPanel::default().show(ui, |ui| athlete::show(ui, st, &feed));
+        } else {
+            egui::CentralPanel::default().show(ui, |ui| match self.tab {
+                Tab::Operator => {
+                    let feed = OperatorFeed {
+                        live: self.res.live.as_deref(),
+                        imu_live: self.imu_live.as_ref(),
+                        has_last_run: self.last_run.is_some(),
+                        last_run: self.last_run_data.as_ref(),
+                        countdown_until: self.countdown_until,
+                        recording_since: self.recording_since,
+                        write_failure: self.write_failure.as_ref(),
+                    };
+                    operator::show(ui, &mut self.operator, &mut panel_ctx!(self), feed)
+                }
+                Tab::Calibration => calibration::show(ui, &mut self.calib, &mut panel_ctx!(self)),
+                Tab::Feedback => feedback::show(ui, &mut self.feedback, &mut panel_ctx!(self)),
+                Tab::Compare => super::compare::show(
+                    ui,
+                    &mut self.compare,
+                    &mut self.feedback,
+                    &mut panel_ctx!(self),
+                    &self.browser.entries,
+                ),
+                Tab::Overlay => overlay::show(
+                    ui,
+                    &mut self.overlay,
+                    &mut panel_ctx!(self),
+                    &self.browser.entries,
+                ),
+                Tab::Digitise => super::digitiser::show(
+                    ui,
+                    &mut self.digitiser,
+                    self.feedback.run.as_ref(),
+                    self.feedback.frames.as_mut(),
+                ),
+                Tab::Browser => browser::show(ui, &mut self.browser, &mut panel_ctx!(self)),
+            });
+        }
         if self.athlete.open {
             let (st, feed) = self.athlete_feed(&ctx);
             athlete::show_viewport(&ctx, st, feed);

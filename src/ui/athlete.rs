@@ -27,6 +27,9 @@ pub const ARMED_COLOR: Color32 = Color32::from_rgb(240, 170, 0);
 #[derive(Debug, Default)]
 pub struct AthleteState {
     pub open: bool,
+    /// Shown in the main window instead of the tab (one screen on the
+    /// deck, or the screenshots), not in a window of its own.
+    pub here: bool,
     pub fullscreen: bool,
     /// The tiles' value font size last drawn, points (what the layout chose
     /// from the tile size; the UI tests read it).
@@ -245,7 +248,7 @@ pub fn fit_tiles(area: Vec2, widths_em: &[f32], labels_em: &[f32], row_em: f32) 
 }
 
 pub fn show_viewport(ctx: &egui::Context, st: &mut AthleteState, feed: AthleteFeed) {
-    if !st.open {
+    if !st.open || st.here {
         return;
     }
     let builder = egui::ViewportBuilder::default()

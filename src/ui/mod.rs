@@ -48,6 +48,19 @@ pub fn busy_mark(ui: &mut eframe::egui::Ui) {
         .request_repaint_after(std::time::Duration::from_millis(250));
 }
 
+/// The window's first size: 1280×800, or POOLSIDE_WINDOW_SIZE=WxH (the
+/// screenshots at 1920×1080).
+fn window_size() -> [f32; 2] {
+    std::env::var("POOLSIDE_WINDOW_SIZE")
+        .ok()
+        .and_then(|v| {
+            let (w, h) = v.split_once('x')?;
+            Some([w.trim().parse().ok()?, h.trim().parse().ok()?])
+        })
+        .filter(|[w, h]: &[f32; 2]| *w >= 900.0 && *h >= 600.0)
+        .unwrap_or([1280.0, 800.0])
+}
+
 /// Whether a display is there to open a window on.
 pub fn display_available() -> bool {
     if cfg!(any(target_os = "windows", target_os = "macos")) {
@@ -74,7 +87,7 @@ pub fn run_app() -> ExitCode {
         viewport: eframe::egui::ViewportBuilder::default()
             .with_title("poolside")
             .with_app_id("poolside")
-            .with_inner_size([1280.0, 800.0])
+            .with_inner_size(window_size())
             .with_min_inner_size([900.0, 600.0]),
         ..Default::default()
     };

@@ -254,17 +254,68 @@ pub fn step(app: &mut App) {
         }
         16 if el > 1.5 => {
             shot(app, "browser", root);
+            next(app);
+        }
+        // The athlete's runs across the two sessions.
+        17 if el > 1.0 => {
+            app.browser.filter.athlete = app.settings.athlete_id.clone();
+            app.browser.show_trend = true;
+            next(app);
+        }
+        18 if el > 1.5 => {
+            shot(app, "browser-trend", root);
+            next(app);
+        }
+        // The last run beside the one before it, aligned on the LED flash.
+        19 if el > 1.0 => {
+            app.browser.filter = Default::default();
+            app.browser.show_trend = false;
+            app.tab = Tab::Compare;
+            let a = app.feedback.run.as_ref().map(|r| r.dir.clone());
+            let b = app
+                .browser
+                .entries
+                .iter()
+                .rev()
+                .map(|e| e.dir.clone())
+                .find(|d| Some(d) != a.as_ref());
+            if let Some(b) = b {
+                app.compare.layout = super::compare::Layout::SideBySide;
+                app.compare.open(b, &app.ctx().clone());
+            }
+            next(app);
+        }
+        20 if (app.compare.other.is_some() && app.compare.shown[1].is_some() && el > 2.0)
+            || el > 20.0 =>
+        {
+            shot(app, "compare-side-by-side", root);
+            app.compare.layout = super::compare::Layout::Superimposed;
+            app.compare.opacity = 0.5;
+            next(app);
+        }
+        21 if el > 2.0 => {
+            shot(app, "compare-superimposed", root);
             app.tab = Tab::Feedback;
+            next(app);
+        }
+        // Drawings on the video: the knee angle and the shank's length
+        // from the tracked markers at the cursor, and the trajectories.
+        22 if el > 1.0 => {
+            draw_on_knee(app);
+            next(app);
+        }
+        23 if el > 2.0 => {
+            shot(app, "feedback-drawings", root);
             app.athlete.open = true;
+            app.athlete.here = true;
             eprintln!("walkthrough: athlete screen open");
             next(app);
         }
-        17 if el > 8.0 => {
-            shot(app, "athlete", athlete::viewport_id());
+        24 if el > 3.0 => {
+            shot(app, "athlete", root);
             next(app);
         }
-        // The athlete window answers the screenshot on its next paint.
-        18 if el > 6.0 => {
+        25 if el > 2.0 => {
             eprintln!("{}", app.report_timing());
             app.ctx()
                 .send_viewport_cmd_to(root, egui::ViewportCommand::Close);
@@ -272,4 +323,43 @@ pub fn step(app: &mut App) {
         }
         _ => {}
     }
+}
+
+/// Places an angle at hip–knee–ankle and a line ankle–knee from the
+/// tracked markers at the feedback cursor, and shows the trajectories.
+fn draw_on_knee(app: &mut App) {
+    use super::annotate::Tool;
+    use crate::body::Landmark;
+    let fb = &mut app.feedback;
+    let Some(run) = fb.run.as_ref() else { return };
+    fb.annotate.sync(run);
+    let t = run.since_start_s(fb.traces.cursor_s);
+    let Some(tracks) = fb.annotate.tracks.as_ref() else {
+        eprintln!("walkthrough: no tracked markers to draw on");
+        return;
+    };
+    let i = tracks
+        .t_s
+        .partition_point(|&x| x < fb.traces.cursor_s)
+        .min(tracks.frames().saturating_sub(1));
+    let [hip, knee, ankle] =
+        [Landmark::Hip, Landmark::Knee, Landmark::Ankle].map(|l| tracks.get(i, l));
+    if [hip, knee, ankle]
+        .iter()
+        .any(|p| !p[0].is_finite() || !p[1].is_finite())
+    {
+        eprintln!("walkthrough: markers missing at the cursor");
+        return;
+    }
+    let st = &mut fb.annotate;
+    st.ann.trajectories.shown = true;
+    st.tool = Tool::Angle;
+    for p in [hip, knee, ankle] {
+        st.click(p, t);
+    }
+    st.tool = Tool::Line;
+    for p in [ankle, knee] {
+        st.click(p, t);
+    }
+    st.tool = Tool::Off;
 }
