@@ -131,8 +131,13 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
             p.adc_out_of_range,
             p.clock_segments
         );
+        // Graded as the operator screen grades it (clock::FitLimits).
+        let fps = meta.video.as_ref().map_or(f64::NAN, |v| v.fps_nominal);
+        let limits =
+            crate::clock::FitLimits::for_instruments(d.measured_rate_hz.unwrap_or(f64::NAN), fps);
         for (i, f) in r.clock_fits.iter().enumerate() {
-            say!("  clock fit {}   {f}", i + 1);
+            let (g, why) = f.grade(&limits);
+            say!("  clock fit {}   {f} [{}: {why}]", i + 1, g.as_str());
         }
         match &d.cut {
             Some(c) => say!(
