@@ -46,7 +46,9 @@ fn synthetic_run(session: &Path, name: &str, v: f64) -> PathBuf {
     let mut s: u64 = 12345;
     let force: Vec<f64> = (0..n)
         .map(|i| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             let u = (s >> 33) as f64 / (1u64 << 31) as f64 - 0.5;
             30.0 + 8.0 * u + if i % 1000 == 500 { 400.0 } else { 0.0 }
         })
@@ -84,9 +86,16 @@ fn plot_rects(buf: &[u8], w: usize, h: usize, min: usize) -> Vec<(usize, usize, 
         let p = &buf[(y * w + x) * 3..(y * w + x) * 3 + 3];
         p[0] == p[1] && p[1] == p[2] && p[0] < 90
     };
-    // A trace drawn across an axis breaks its line: runs bridge gaps of up
-    // to GAP px.
-    const GAP: usize = 24;
+    // A trace drawn across an axis hides it: dark or strongly coloured
+    // pixels (a trace, its blended edges; not the pale window fill, not
+    // the light grid) carry a run on,
+    // and so do gaps of up to GAP px.
+    let on = |x: usize, y: usize| {
+        let p = &buf[(y * w + x) * 3..(y * w + x) * 3 + 3];
+        let (lo, hi) = (p.iter().min().unwrap(), p.iter().max().unwrap());
+        *hi < 90 || hi - lo > 60
+    };
+    const GAP: usize = 4;
     let run = |mut at: (usize, usize), step: (usize, usize)| {
         let (mut end, mut gap) = (at, 0);
         loop {
@@ -95,7 +104,7 @@ fn plot_rects(buf: &[u8], w: usize, h: usize, min: usize) -> Vec<(usize, usize, 
                 return end;
             }
             at = next;
-            if black(at.0, at.1) {
+            if on(at.0, at.1) {
                 (end, gap) = (at, 0);
             } else {
                 gap += 1;
@@ -118,13 +127,16 @@ fn plot_rects(buf: &[u8], w: usize, h: usize, min: usize) -> Vec<(usize, usize, 
                 y = y1 + 1;
                 continue;
             }
-            // The x axis: the longest run rightwards from a row near the
-            // y axis's foot (tick labels below the axis may carry the vertical run on).
+            // The x axis: the lowest long run rightwards from a row near
+            // the y axis's foot (tick labels below the axis may carry the
+            // vertical run on; a trace along the axis makes a long run
+            // above it).
             let (mut best, mut row) = (0, y1);
-            for yy in y1.saturating_sub(40)..=y1 {
+            for yy in (y1.saturating_sub(40)..=y1).rev() {
                 let (x1, _) = run((x, yy), (1, 0));
-                if x1 - x > best {
+                if x1 - x >= min {
                     (best, row) = (x1 - x, yy);
+                    break;
                 }
             }
             if best >= min {
@@ -168,20 +180,72 @@ fn exported_traces_stay_inside_their_axes() {
     let dir = synthetic_run(&root.join("2026-01-01_s"), "R-clip", 1.8);
     let run = poolside::ui::rundata::load_run(&dir).unwrap();
     let fig = poolside::ui::export::FeedbackFigure::of(&run, 105.0, Some((103.0, 107.0)));
-    let (w, h) = (2400usize, 1350usize);
+    let (w, h) = (
+        poolside::ui::export::PNG_WIDTH as usize,
+        poolside::ui::export::PNG_HEIGHT as usize,
+    );
     let mut buf = vec![0u8; w * h * 3];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w as u32, h as u32)).into_drawing_area();
         fig.draw(&root, None).unwrap();
         root.present().unwrap();
     }
+    if let Ok(d) = std::env::var("POOLSIDE_FIGURE_DIR") {
+        // To look at: the figure and its PDF.
+        fig.export(Path::new(&d)).unwrap();
+    }
     let rects = plot_rects(&buf, w, h, 150);
-    assert!(rects.len() >= 2, "plot rectangles found: {rects:?}");
+    assert_eq!(
+        rects.len(),
+        fig.rows.len(),
+        "plot rectangles found: {rects:?}"
+    );
     // The traces' colours (exact: plotters draws lines without blending);
     // 2 px of slack for the half stroke width (3 px) at an edge.
     for (name, c) in [("velocity", [30, 110, 220]), ("force", [220, 90, 30])] {
         let n = outside(&buf, w, h, &rects, c, 2);
         assert_eq!(n, 0, "{name}: {n} trace pixels outside the axes {rects:?}");
     }
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn exports_show_time_from_the_runs_start() {
+    let root = common::scratch("plots-exports");
+    let dir = synthetic_run(&root.join("2026-01-01_s"), "R-exp", 1.8);
+    let run = poolside::ui::rundata::load_run(&dir).unwrap();
+    assert_eq!(run.start_s(), 100.0);
+    let out = root.join("out");
+    // The cursor at 5 s from the start (105 s on the session clock).
+    let fig = poolside::ui::export::FeedbackFigure::of(&run, 105.0, Some((103.0, 107.0)));
+    assert!((fig.cursor_s - 5.0).abs() < 1e-9);
+    assert_eq!(fig.span, Some((3.0, 7.0)));
+    let files = fig.export(&out).unwrap();
+    let svg = std::fs::read_to_string(&files[1]).unwrap();
+    assert!(svg.contains("from the run&apos;s start") || svg.contains("from the run's start"));
+    assert!(
+        svg.contains("window 3.00–7.00 s"),
+        "the headline's window from the start"
+    );
+    // One A4 page with the figure as a JPEG.
+    let pdf = std::fs::read(&files[2]).unwrap();
+    assert!(pdf.starts_with(b"%PDF-"));
+    let text = String::from_utf8_lossy(&pdf);
+    for want in ["/Count 1", "/DCTDecode", "/Helvetica", "842 595"] {
+        assert!(text.contains(want), "the PDF lacks {want}");
+    }
+    // The CSV: time from the start first, the session clock beside it.
+    let csv = poolside::ui::export::run_csv(&dir, "R-exp", &out).unwrap();
+    let text = std::fs::read_to_string(&csv[0]).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(&header[..3], &["t_s", "t_session_s", "line_m"]);
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').take(2).map(|c| c.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 12_000);
+    assert_eq!(rows[0], vec![0.0, 100.0]);
+    let last = &rows[11_999];
+    assert!((last[0] - 11.999).abs() < 1e-6 && (last[1] - 111.999).abs() < 1e-6);
     let _ = std::fs::remove_dir_all(&root);
 }

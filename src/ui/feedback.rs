@@ -245,11 +245,14 @@ fn top_bar(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &PanelCtx) {
         let busy = fb.export.is_some();
         let out = cx.settings.export_dir();
         if ui
-            .add_enabled(!busy, egui::Button::new("Export PNG + SVG"))
-            .on_hover_text("the feedback screen as a 2400 px figure, and as SVG")
+            .add_enabled(!busy, egui::Button::new("Export PNG + SVG + PDF"))
+            .on_hover_text(
+                "the feedback screen as a 2400 px figure, as SVG, and a one-page PDF report",
+            )
             .clicked()
         {
-            let fig = export::FeedbackFigure::of(run, fb.traces.cursor_s, fb.traces.span);
+            let fig = export::FeedbackFigure::of(run, fb.traces.cursor_s, fb.traces.span)
+                .with_series(run, fb.results.series.as_ref());
             let out = out.clone();
             fb.export = Some(Job::spawn("export figure", &ctx, move || fig.export(&out)));
         }
