@@ -352,6 +352,21 @@ impl App {
 
     /// Stores a mean window in the run's run.json (job thread).
     pub fn save_mean_window(&mut self, dir: PathBuf, a: f64, b: f64) {
+        // Both screens show the window now (each holds its own copy of the run).
+        super::traces::show_saved_window(
+            &mut self.feedback.run,
+            &mut self.feedback.traces,
+            &dir,
+            a,
+            b,
+        );
+        super::traces::show_saved_window(
+            &mut self.last_run_data,
+            &mut self.operator.traces,
+            &dir,
+            a,
+            b,
+        );
         self.res.mean_job = Some(Job::spawn("mean window", &self.res.ctx, move || {
             crate::station::finish::set_mean_window(&dir, a, b).map_err(|e| e.to_string())
         }));

@@ -202,8 +202,7 @@ pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
         ui.horizontal(|ui| {
             ui.toggle_value(&mut fb.traces.span_tool, "Mean window (drag a span)");
             if fb.traces.span.is_some() && ui.button("Clear window").clicked() {
-                fb.traces.span = None;
-                fb.traces.stats = None;
+                fb.traces.clear_span();
             }
         });
         let h = ui.available_height() - 4.0;
@@ -423,7 +422,7 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
         });
         if let Some(st) = &fb.traces.stats {
             ui.strong("Mean window");
-            traces::stats_grid(ui, st);
+            traces::stats_grid(ui, run, st);
         }
         let ui = &mut cols[1];
         ui.strong(format!("Kicks ({})", run.kicks.len()));

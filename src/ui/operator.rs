@@ -711,15 +711,17 @@ fn last_run_view(
     let mut review = false;
     ui.horizontal(|ui| {
         ui.toggle_value(&mut op.traces.span_tool, "Mean window (drag a span)");
+        if op.traces.span.is_some() && ui.button("Clear window").clicked() {
+            op.traces.clear_span();
+        }
         review = ui.button("Review on the feedback screen").clicked();
     });
     if review {
         cx.send(Command::OpenInFeedback(dir));
         return;
     }
-    if let Some(s) = &op.traces.stats {
-        traces::stats_grid(ui, s);
-    }
+    // The window's figures are one fixed line inside `traces::show`: a
+    // grid appearing here pushed the plots down under the pointer.
     let h = ui.available_height() - 8.0;
     traces::show(ui, "operator-last", run, &mut op.traces, h, None);
     if let Some((from_s, to_s)) = op.traces.span_done.take() {
