@@ -48,6 +48,9 @@ pub struct LiveBuffer {
     pub video_bytes_seen: u64,
     /// The newest sample (its `daq.csv` row is what a run's rows cost).
     pub last_sample: Option<DaqSample>,
+    /// While a run records: its start (the trigger) on the session clock,
+    /// so live traces show time from the run's start.
+    pub run_from_s: Option<f64>,
 }
 
 impl LiveBuffer {
@@ -555,6 +558,9 @@ impl Recorder {
         };
         self.close_video();
         self.run_dir = None;
+        if let Ok(mut l) = self.live.lock() {
+            l.run_from_s = None;
+        }
         if let Some(w) = self.daq.take()
             && !self.cut
         {
@@ -933,6 +939,9 @@ impl Recorder {
                 self.reserve = Reserve::create(&dir, crate::run::disk::RESERVE_FILE);
                 self.run_dir = Some(dir);
                 self.from_s = from_s;
+                if let Ok(mut l) = self.live.lock() {
+                    l.run_from_s = Some(from_s);
+                }
                 // Samples stamped after the trigger that arrived before it.
                 let early: Vec<DaqSample> = self
                     .recent

@@ -13,7 +13,7 @@ use crate::station::controller::RunSetup;
 use crate::station::imu::SharedImuLive;
 use crate::station::recorder::LiveBuffer;
 use eframe::egui;
-use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
+use egui_plot::{Line, Plot, PlotPoints, VLine};
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -31,6 +31,8 @@ pub struct LiveTrace {
     pub frame: Option<(f64, Arc<Vec<u8>>)>,
     pub samples_seen: u64,
     pub connected: bool,
+    /// The recording run's start on the session clock (None between runs).
+    pub run_from_s: Option<f64>,
 }
 
 const BIN_S: f64 = 0.01;
@@ -44,6 +46,7 @@ impl LiveTrace {
         self.seen = l.samples_seen;
         self.samples_seen = l.samples_seen;
         self.connected = l.connected;
+        self.run_from_s = l.run_from_s;
         self.frame = l.last_frame.clone();
         let n = l.t_s.len();
         let from = n.saturating_sub(new);
@@ -116,26 +119,47 @@ impl LiveTrace {
 }
 
 /// A live trace's plot: the last window, linked in time with the others,
-/// not draggable (it follows the data).
+/// not draggable (it follows the data). Every live row has the same
+/// y-axis width, so their time axes line up.
 fn live_plot<'a>(
     id: &'a str,
     y_label: &'a str,
     h: f32,
     group: egui::Id,
     (x0, x1): (f64, f64),
+    x_label: &'a str,
 ) -> Plot<'a> {
     Plot::new(id)
         .height(h)
         .link_axis(group, [true, false])
-        .x_axis_label("time (s)")
+        .x_axis_label(x_label)
         .y_axis_label(y_label)
-        .legend(Legend::default())
+        .y_axis_min_width(traces::Y_AXIS_W)
         .include_x(x0)
         .include_x(x1)
         .auto_bounds([true, true])
         .allow_drag(false)
         .allow_zoom(false)
         .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .allow_axis_zoom_drag(false)
+}
+
+/// The live traces' time axis: from the run's start while one records
+/// (its trigger, ≤ 1 ms before its first sample), else seconds before the
+/// newest sample. Returns the session time shown as 0 and the axis name.
+fn live_origin(lt: &LiveTrace) -> (f64, &'static str) {
+    match lt.run_from_s {
+        Some(t) => (t, traces::TIME_AXIS),
+        None => (
+            lt.t.back().copied().unwrap_or(0.0),
+            "time (s) before the newest sample",
+        ),
+    }
+}
+
+fn shift(pts: Vec<[f64; 2]>, t0: f64) -> Vec<[f64; 2]> {
+    pts.into_iter().map(|p| [p[0] - t0, p[1]]).collect()
 }
 
 const IMU_COLORS: [egui::Color32; 4] = [
@@ -600,23 +624,18 @@ fn live_view(ui: &mut egui::Ui, op: &mut OperatorState, cx: &PanelCtx, feed: &Op
             let rows = if imu.is_empty() { 2.0 } else { 3.0 };
             let h = (avail.y / rows - 12.0).max(90.0);
             let group = ui.scope_id().with("live-traces");
-            let v = lt.velocity(w);
+            let (origin, x_label) = live_origin(lt);
+            let v = shift(lt.velocity(w), origin);
             let last = lt.t.back().copied().unwrap_or(0.0);
             let led_times: Vec<f64> = {
                 let s = lt.t.partition_point(|&t| t < last - w);
                 (s.max(1)..lt.t.len())
                     .filter(|&i| lt.led[i] && !lt.led[i - 1])
-                    .map(|i| lt.t[i])
+                    .map(|i| lt.t[i] - origin)
                     .collect()
             };
-            live_plot(
-                "live-velocity",
-                "velocity (m/s)",
-                h,
-                group,
-                (last - w, last),
-            )
-            .show(ui, |p| {
+            let span = (last - w - origin, last - origin);
+            live_plot("live-velocity", "velocity (m/s)", h, group, span, x_label).show(ui, |p| {
                 p.line(
                     Line::new("velocity", PlotPoints::from(v))
                         .color(VELOCITY_COLOR)
@@ -628,30 +647,33 @@ fn live_view(ui: &mut egui::Ui, op: &mut OperatorState, cx: &PanelCtx, feed: &Op
                     );
                 }
             });
-            live_plot("live-force", "total force (N)", h, group, (last - w, last)).show(ui, |p| {
+            let force = shift(lt.series(&lt.force, w), origin);
+            live_plot("live-force", "force (N)", h, group, span, x_label).show(ui, |p| {
                 p.line(
-                    Line::new("force", PlotPoints::from(lt.series(&lt.force, w)))
+                    Line::new("force", PlotPoints::from(force))
                         .color(FORCE_COLOR)
                         .width(1.5),
                 );
             });
             if !imu.is_empty() {
-                live_plot(
-                    "live-imu",
-                    "IMU segment rotation (deg)",
-                    h,
-                    group,
-                    (last - w, last),
-                )
-                .show(ui, |p| {
-                    for (k, (name, pts)) in imu.into_iter().enumerate() {
-                        p.line(
-                            Line::new(name, PlotPoints::from(pts))
-                                .color(IMU_COLORS[k % IMU_COLORS.len()])
-                                .width(1.2),
-                        );
+                // The segments' colours name them (no legend over the data).
+                ui.horizontal(|ui| {
+                    for (k, (name, _)) in imu.iter().enumerate() {
+                        ui.colored_label(IMU_COLORS[k % IMU_COLORS.len()], format!("— {name}"));
                     }
                 });
+                live_plot("live-imu", "rotation (deg)", h - 20.0, group, span, x_label).show(
+                    ui,
+                    |p| {
+                        for (k, (name, pts)) in imu.into_iter().enumerate() {
+                            p.line(
+                                Line::new(name, PlotPoints::from(shift(pts, origin)))
+                                    .color(IMU_COLORS[k % IMU_COLORS.len()])
+                                    .width(1.2),
+                            );
+                        }
+                    },
+                );
             }
         });
         ui.vertical(|ui| {
@@ -664,7 +686,10 @@ fn live_view(ui: &mut egui::Ui, op: &mut OperatorState, cx: &PanelCtx, feed: &Op
                         .fit_to_exact_size(egui::vec2(wmax, wmax * size.y / size.x)),
                 );
                 if let Some(t) = op.preview.shown_t {
-                    ui.label(format!("frame at {t:.2} s"));
+                    match op.live.run_from_s {
+                        Some(t0) => ui.label(format!("frame at {:.2} s from the start", t - t0)),
+                        None => ui.label(format!("frame at {t:.2} s (session clock)")),
+                    };
                 }
             } else {
                 ui.label("no video yet");

@@ -137,7 +137,12 @@ impl TraceState {
         if self.run_dir.as_deref() == Some(run.dir.as_path()) {
             return;
         }
+        // A window set on a fresh state before its first frame stays.
+        let set_before = self.run_dir.is_none() && self.span.is_some();
         self.run_dir = Some(run.dir.clone());
+        if set_before {
+            return;
+        }
         match &run.meta.mean_window {
             Some(w) => self.set_span(run, w.from_s, w.to_s),
             None => self.clear_span(),

@@ -423,7 +423,10 @@ impl FeedbackFigure {
         }
         if shown < self.kicks.len() {
             left.draw(&Text::new(
-                format!("… {} more in the CSV export", self.kicks.len() - shown),
+                format!(
+                    "… and {} more kicks (the feedback screen lists all)",
+                    self.kicks.len() - shown
+                ),
                 (20, y),
                 cell,
             ))?;
