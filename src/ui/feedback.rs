@@ -170,8 +170,7 @@ pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
         ui.horizontal(|ui| {
             ui.toggle_value(&mut fb.traces.span_tool, "Mean window (drag a span)");
             if fb.traces.span.is_some() && ui.button("Clear window").clicked() {
-                fb.traces.span = None;
-                fb.traces.stats = None;
+                fb.traces.clear_span();
             }
         });
         let h = ui.available_height() - 4.0;
@@ -212,11 +211,14 @@ fn top_bar(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &PanelCtx) {
         let busy = fb.export.is_some();
         let out = cx.settings.export_dir();
         if ui
-            .add_enabled(!busy, egui::Button::new("Export PNG + SVG"))
-            .on_hover_text("the feedback screen as a 2400 px figure, and as SVG")
+            .add_enabled(!busy, egui::Button::new("Export PNG + SVG + PDF"))
+            .on_hover_text(
+                "the feedback screen as a 2400 px figure, as SVG, and a one-page PDF report",
+            )
             .clicked()
         {
-            let fig = export::FeedbackFigure::of(run, fb.traces.cursor_s, fb.traces.span);
+            let fig = export::FeedbackFigure::of(run, fb.traces.cursor_s, fb.traces.span)
+                .with_series(run, fb.results.series.as_ref());
             let out = out.clone();
             fb.export = Some(Job::spawn("export figure", &ctx, move || fig.export(&out)));
         }
@@ -371,7 +373,7 @@ fn bottom(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
             });
             if let Some(st) = &fb.traces.stats {
                 ui.strong("Mean window");
-                traces::stats_grid(ui, st);
+                traces::stats_grid(ui, run, st);
             }
             imu_note(ui, run);
         });

@@ -8,7 +8,7 @@ use super::rundata::{Job, poll_job};
 use crate::run::layout::SIGNALS_FILE;
 use crate::run::store::Signals;
 use eframe::egui;
-use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
+use egui_plot::{Line, Plot, PlotPoints, VLine};
 use std::path::PathBuf;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -535,7 +535,7 @@ fn plots(ui: &mut egui::Ui, o: &OverlayState, target: f64) {
     Plot::new("overlay-velocity")
         .height(h)
         .link_axis(group, [true, false])
-        .legend(Legend::default())
+        .y_axis_min_width(super::traces::Y_AXIS_W)
         .x_axis_label(format!("time since {} (s)", o.align_on.label()))
         .y_axis_label("velocity (m/s)")
         .show(ui, |p| {
@@ -548,7 +548,7 @@ fn plots(ui: &mut egui::Ui, o: &OverlayState, target: f64) {
     Plot::new("overlay-distance")
         .height(h)
         .link_axis(group, [true, false])
-        .legend(Legend::default())
+        .y_axis_min_width(super::traces::Y_AXIS_W)
         .x_axis_label(format!("time since {} (s)", o.align_on.label()))
         .y_axis_label("distance since the event (m)")
         .show(ui, |p| {

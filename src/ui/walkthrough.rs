@@ -200,7 +200,8 @@ pub fn step(app: &mut App) {
                     r,
                     app.feedback.traces.cursor_s,
                     app.feedback.traces.span,
-                );
+                )
+                .with_series(r, app.feedback.results.series.as_ref());
                 let out = app.settings.export_dir();
                 let dir = r.dir.clone();
                 let id = r.meta.run_id.clone();
