@@ -138,11 +138,23 @@ fn run_state_machine_through_the_buttons() {
         task.state
     );
     assert!(dir.join("results.json").exists());
+    // The thrust row is drawn (it may be scrolled below the window at this
+    // size, so its plot is looked for in the rows drawn, not the labels).
     assert!(
-        h.query_by_label("thrust (Lighthill)").is_some() || {
-            // Legends are painted, not labelled: the axis label is.
-            h.query_all_by_label_contains("thrust (N)").next().is_some()
-        }
+        h.state()
+            .feedback
+            .traces
+            .rows_drawn
+            .iter()
+            .any(|r| r.id == "thrust"),
+        "no thrust row: {:?}",
+        h.state()
+            .feedback
+            .traces
+            .rows_drawn
+            .iter()
+            .map(|r| &r.id)
+            .collect::<Vec<_>>()
     );
     assert!(
         h.query_all_by_label_contains("propulsive efficiency")
