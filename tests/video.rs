@@ -15,6 +15,29 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// Whether ffprobe (from ffmpeg) is there to check the file in a standard
+/// tool. Absent, the check is skipped and said so, except in CI (`CI` set),
+/// where `.ci/run` installs it and its absence is a failure.
+fn have_ffprobe(test: &str) -> bool {
+    let found = std::process::Command::new("ffprobe")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "ffprobe is missing in CI: .ci/run installs ffmpeg"
+        );
+        // Straight to stderr: the test harness captures `eprintln!`.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "skipped: {test}: its ffprobe check needs ffmpeg (apt-get install ffmpeg)"
+        );
+    }
+    found
+}
+
 fn offset_ms(run: &std::path::Path) -> (f64, usize) {
     let m = RunMeta::load(run).unwrap();
     assert!(m.sync.verified, "{:?}", m.sync);
@@ -25,6 +48,9 @@ fn offset_ms(run: &std::path::Path) -> (f64, usize) {
 /// every frame has a timestamp, inspect prints frames, drops and the offset.
 #[test]
 fn video_opens_in_ffprobe_with_every_frame_stamped() {
+    if !have_ffprobe("video_opens_in_ffprobe_with_every_frame_stamped") {
+        return;
+    }
     let _one = one_at_a_time();
     let root = common::scratch("video20");
     let run = common::record(&root.join("2026-12-14_v"), &["--duration", "20"]);
@@ -45,7 +71,7 @@ fn video_opens_in_ffprobe_with_every_frame_stamped() {
         ])
         .arg(&avi)
         .output()
-        .expect("ffprobe (apt-get install ffmpeg) must be installed for this test");
+        .expect("ffprobe runs");
     let text = String::from_utf8_lossy(&out.stdout);
     println!("{text}");
     assert!(

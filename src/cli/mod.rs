@@ -9,6 +9,7 @@ use std::io::BufRead;
 use std::path::PathBuf;
 
 mod calibrate;
+pub mod desktop;
 mod feedback_bench;
 mod inspect;
 mod record;
@@ -53,6 +54,16 @@ pub enum Command {
     /// Kinematics → Lighthill thrust on a saved run (tracking its video) or
     /// on a kinematics CSV; writes results.json and result series.
     Solve(Box<crate::cli_solve::SolveArgs>),
+    /// The desktop's launcher entry and icon: printed, or installed for the
+    /// user under $XDG_DATA_HOME (~/.local/share) with --install.
+    DesktopEntry {
+        /// Write applications/poolside.desktop and the icons.
+        #[arg(long, conflicts_with = "uninstall")]
+        install: bool,
+        /// Remove what --install wrote.
+        #[arg(long)]
+        uninstall: bool,
+    },
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -404,6 +415,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Some(Command::Calibrate(a)) => calibrate::calibrate(&a),
+        Some(Command::DesktopEntry { install, uninstall }) => desktop::run(install, uninstall),
         Some(Command::Sim {
             device:
                 SimDevice::Daq {

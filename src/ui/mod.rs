@@ -53,6 +53,13 @@ pub fn display_available() -> bool {
 
 pub const HEADLESS_HINT: &str = "the headless tools work without one: poolside record|inspect|calibrate|demo|sim|bench (poolside --help)";
 
+/// The window's icon (packaging/poolside.svg rasterised); an empty icon,
+/// the platform's default, if it would not decode.
+pub fn window_icon() -> std::sync::Arc<eframe::egui::IconData> {
+    let png = include_bytes!("../../packaging/poolside.png");
+    std::sync::Arc::new(eframe::icon_data::from_png_bytes(png).unwrap_or_default())
+}
+
 /// Opens the app window (demo mode on simulated devices unless the
 /// settings name a DAQ port).
 pub fn run_app() -> ExitCode {
@@ -68,7 +75,8 @@ pub fn run_app() -> ExitCode {
             .with_title("poolside")
             .with_app_id("poolside")
             .with_inner_size([1280.0, 800.0])
-            .with_min_inner_size([900.0, 600.0]),
+            .with_min_inner_size([900.0, 600.0])
+            .with_icon(window_icon()),
         ..Default::default()
     };
     match eframe::run_native(
