@@ -6,7 +6,6 @@
 //! the rest of the run goes on.
 
 use crate::clock::SessionClock;
-use crate::protocol::image::RgbImage;
 use crossbeam_channel::{Sender, TrySendError};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;

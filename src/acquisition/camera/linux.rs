@@ -4,6 +4,7 @@
 
 use super::v4l2::{self, Device, PIX_FMT_MJPEG, V4l2Error};
 use super::*;
+use crate::protocol::image::RgbImage;
 use std::path::PathBuf;
 use std::time::Duration;
 

@@ -3,6 +3,7 @@
 //! `linux.rs` drives V4L2 itself; not compiled on this project's CI.
 
 use super::*;
+use crate::protocol::image::RgbImage;
 use nokhwa::Camera;
 use nokhwa::pixel_format::RgbFormat;
 use nokhwa::utils::{

@@ -599,7 +599,7 @@ pub fn list() -> Vec<(u32, String, String)> {
 pub fn tight_yuyv(width: usize, height: usize, stride: usize, data: &[u8]) -> Option<Vec<u8>> {
     let row = width * 2;
     let stride = stride.max(row);
-    if width % 2 != 0 || data.len() < stride * height.saturating_sub(1) + row {
+    if !width.is_multiple_of(2) || data.len() < stride * height.saturating_sub(1) + row {
         return None;
     }
     if stride == row {
