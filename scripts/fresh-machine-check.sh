@@ -133,8 +133,8 @@ echo "cargo build --release: $(( $(date +%s) - start )) s"
 if [ "$status" = 0 ]; then
   say "start the app without a display (expects its 'no display' message)"
   inside 'unset DISPLAY WAYLAND_DISPLAY; timeout 10 target/release/poolside; echo "exit status $?"' || true
-  say "poolside --help"
-  inside 'target/release/poolside --help | head -5'
+  say "cargo install --path . (reuses the release build) and the desktop entry"
+  inside 'cargo install --quiet --locked --path . --root /tmp/install && /tmp/install/bin/poolside --help | head -3 && XDG_DATA_HOME=/tmp/xdg /tmp/install/bin/poolside desktop-entry --install && grep ^Exec= /tmp/xdg/applications/poolside.desktop' || status=1
   if [ -n "$display" ]; then
     say "start the app on $display for 15 s"
     inside "timeout 15 target/release/poolside; s=\$?; [ \$s = 124 ] && echo 'still running after 15 s: the window opened' || echo \"exit status \$s\""

@@ -378,11 +378,14 @@ impl Device {
     }
 
     /// Asks for `fps` frames a second; returns the rate the driver set
-    /// (None if it cannot tell).
+    /// (None if it has no frame-rate control).
     pub fn set_fps(&self, fps: u32) -> Result<Option<f64>, V4l2Error> {
         let mut p: StreamParm = zeroed();
         p.type_ = BUF_TYPE_VIDEO_CAPTURE;
-        xioctl(&self.file, VIDIOC_G_PARM, &mut p).map_err(self.err("VIDIOC_G_PARM"))?;
+        // Some drivers have no frame-rate control at all: not an error.
+        if xioctl(&self.file, VIDIOC_G_PARM, &mut p).is_err() {
+            return Ok(None);
+        }
         // SAFETY: `capture` is the member for a capture type.
         if unsafe { p.parm.capture.capability } & CAP_TIMEPERFRAME != 0 {
             p.parm.capture = CaptureParm {
