@@ -1,9 +1,9 @@
 //! The camera: a named capture thread that stamps each frame on the session
 //! clock and sends it, JPEG-compressed, over a bounded channel. The thread
 //! runs a [`FrameSource`]: here the real camera (V4L2 on Linux through
-//! [`v4l2`], nokhwa elsewhere); the synthetic camera that films the virtual
-//! swimmer is `sim::camera`'s. A missing or failing camera is an event in plain words;
-//! the rest of the run goes on.
+//! `v4l2`, nokhwa elsewhere); the synthetic camera that films the virtual
+//! swimmer is `sim::camera`'s. A missing or failing camera is an event in
+//! plain words; the rest of the run goes on.
 
 use crate::clock::SessionClock;
 use crossbeam_channel::{Sender, TrySendError};
