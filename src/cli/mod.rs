@@ -10,6 +10,7 @@ use std::path::PathBuf;
 
 mod calibrate;
 mod export_clip;
+pub mod desktop;
 mod feedback_bench;
 mod inspect;
 mod record;
@@ -57,6 +58,16 @@ pub enum Command {
     /// A trimmed clip of a saved run's video (in → out, seconds from the
     /// run's start) with the velocity and cursor drawn on; AVI, MP4 too.
     ExportClip(Box<export_clip::ExportClipArgs>),
+    /// The desktop's launcher entry and icon: printed, or installed for the
+    /// user under $XDG_DATA_HOME (~/.local/share) with --install.
+    DesktopEntry {
+        /// Write applications/poolside.desktop and the icons.
+        #[arg(long, conflicts_with = "uninstall")]
+        install: bool,
+        /// Remove what --install wrote.
+        #[arg(long)]
+        uninstall: bool,
+    },
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -408,6 +419,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Some(Command::Calibrate(a)) => calibrate::calibrate(&a),
+        Some(Command::DesktopEntry { install, uninstall }) => desktop::run(install, uninstall),
         Some(Command::Sim {
             device:
                 SimDevice::Daq {
