@@ -422,10 +422,16 @@ fn cursor_shows_the_frame_nearest_in_time() {
         wait(&mut h, "the frame", 10.0, |a| {
             a.feedback.wanted_frame == Some(want) && a.feedback.shown_frame == Some(want)
         });
+        // Time from the run's start, the session clock beside it.
+        let start = h.state().feedback.run.as_ref().unwrap().start_s();
+        let label = format!(
+            "frame {want} / 200 at {:.3} s from the start (session {:.3} s",
+            corrected[want] - start,
+            corrected[want]
+        );
         assert!(
-            h.query_by_label_contains(&format!("frame {want} / 200 at {:.3} s", corrected[want]))
-                .is_some(),
-            "no label for frame {want}"
+            h.query_by_label_contains(&label).is_some(),
+            "no label '{label}'"
         );
     }
     // → steps one frame, space plays.

@@ -165,7 +165,14 @@ pub fn show(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &mut PanelCtx) {
         .resizable(true)
         .default_size(ui.available_width() * 0.45)
         .max_size(ui.available_width() * 0.6)
-        .show(ui, |ui| video(ui, &ctx, fb));
+        .show(ui, |ui| {
+            // The frame is sized from the panel; the tools and transport
+            // under it scroll when the window is short (nothing clipped).
+            let avail = ui.available_size();
+            egui::ScrollArea::vertical()
+                .id_salt("feedback-video-column")
+                .show(ui, |ui| video(ui, &ctx, fb, avail));
+        });
     egui::CentralPanel::default().show(ui, |ui| {
         ui.horizontal(|ui| {
             ui.toggle_value(&mut fb.traces.span_tool, "Mean window (drag a span)");
@@ -254,9 +261,8 @@ fn top_bar(ui: &mut egui::Ui, fb: &mut FeedbackState, cx: &PanelCtx) {
     }
 }
 
-fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState) {
+fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState, avail: egui::Vec2) {
     let Some(run) = fb.run.as_ref() else { return };
-    let avail = ui.available_size();
     fb.video_transform = None;
     fb.video_rect = None;
     match (&mut fb.frames, fb.wanted_frame) {
@@ -296,11 +302,11 @@ fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState) {
             }
             let t = run.frame_t.get(want).copied().unwrap_or(0.0);
             ui.label(format!(
-                "frame {} / {} at {:.3} s (cursor {:.3} s; sync offset {:+.1} ms{})",
+                "frame {} / {} at {:.3} s from the start (session {:.3} s; sync offset {:+.1} ms{})",
                 want,
                 cache.frames(),
+                run.since_start_s(t),
                 t,
-                fb.traces.cursor_s,
                 run.sync_offset_s * 1e3,
                 if run.meta.sync.verified {
                     ""
@@ -322,7 +328,7 @@ fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState) {
         ui.label(
             egui::RichText::new(format!(
                 "{v:.2} m/s at {:.2} s · {:.2} m",
-                fb.traces.cursor_s,
+                run.since_start_s(fb.traces.cursor_s),
                 run.distance_at(fb.traces.cursor_s).unwrap_or(f64::NAN)
             ))
             .size(18.0),

@@ -97,6 +97,8 @@ pub fn run_app() -> ExitCode {
             .with_inner_size(window_size())
             .with_min_inner_size([900.0, 600.0])
             .with_icon(window_icon()),
+        // A size asked for (the screenshots) wins over the one saved.
+        persist_window: std::env::var_os("POOLSIDE_WINDOW_SIZE").is_none(),
         ..Default::default()
     };
     match eframe::run_native(

@@ -274,14 +274,15 @@ pub fn transport(ui: &mut egui::Ui, fb: &mut FeedbackState, width: f32) {
         }
     });
     let Some(run) = fb.run.as_ref() else { return };
+    // On time from the run's start, like every other time shown.
     let (a, b) = run.t_range();
-    let mut c = fb.traces.cursor_s;
+    let mut c = run.since_start_s(fb.traces.cursor_s);
     ui.spacing_mut().slider_width = (width - 180.0).max(80.0);
     if ui
-        .add(egui::Slider::new(&mut c, a..=b).suffix(" s").text("scrub"))
+        .add(egui::Slider::new(&mut c, 0.0..=(b - a)).suffix(" s").text("scrub"))
         .changed()
     {
-        fb.traces.cursor_s = c;
+        fb.traces.cursor_s = a + c;
         fb.playback.pause();
     }
 }

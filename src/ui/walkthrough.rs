@@ -290,33 +290,41 @@ pub fn step(app: &mut App) {
             || el > 20.0 =>
         {
             shot(app, "compare-side-by-side", root);
+            next(app);
+        }
+        // A screenshot is of the frame drawn after its step: the next
+        // change waits for the step after.
+        21 if el > 1.0 => {
             app.compare.layout = super::compare::Layout::Superimposed;
             app.compare.opacity = 0.5;
             next(app);
         }
-        21 if el > 2.0 => {
+        22 if el > 2.0 => {
             shot(app, "compare-superimposed", root);
-            app.tab = Tab::Feedback;
             next(app);
         }
         // Drawings on the video: the knee angle and the shank's length
         // from the tracked markers at the cursor, and the trajectories.
-        22 if el > 1.0 => {
+        23 if el > 1.0 => {
+            app.tab = Tab::Feedback;
             draw_on_knee(app);
             next(app);
         }
-        23 if el > 2.0 => {
+        24 if el > 2.0 => {
             shot(app, "feedback-drawings", root);
+            next(app);
+        }
+        25 if el > 1.0 => {
             app.athlete.open = true;
             app.athlete.here = true;
             eprintln!("walkthrough: athlete screen open");
             next(app);
         }
-        24 if el > 3.0 => {
+        26 if el > 3.0 => {
             shot(app, "athlete", root);
             next(app);
         }
-        25 if el > 2.0 => {
+        27 if el > 2.0 => {
             eprintln!("{}", app.report_timing());
             app.ctx()
                 .send_viewport_cmd_to(root, egui::ViewportCommand::Close);
