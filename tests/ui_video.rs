@@ -465,8 +465,11 @@ fn the_video_zooms_about_the_pointer_pans_and_fits_again() {
     let fb = &h.state().feedback;
     let (rect, t) = (fb.video_rect.unwrap(), fb.video_transform.unwrap());
     // Fitted: the frame's 64 × 48 pixels fill the box.
-    assert_eq!(t.transform_pos(egui::pos2(0.0, 0.0)), rect.min);
-    assert!((t.transform_pos(egui::pos2(64.0, 48.0)) - rect.max).length() < 1e-3);
+    // To 0.01 pt, the zoom's own tolerance below: the zoom and pan are
+    // composed in f32, which leaves a few thousandths at ~500 pt.
+    let d0 = (t.transform_pos(egui::pos2(0.0, 0.0)) - rect.min).length();
+    let d1 = (t.transform_pos(egui::pos2(64.0, 48.0)) - rect.max).length();
+    assert!(d0 < 0.01 && d1 < 0.01, "{d0} {d1} {t:?} {rect:?}");
     // A pinch of 2× with the pointer right of centre: the image point
     // under the pointer stays there (float rect maps: 0.01 pt).
     let p = rect.center() + egui::vec2(rect.width() * 0.25, -rect.height() * 0.1);
@@ -502,12 +505,11 @@ fn the_video_zooms_about_the_pointer_pans_and_fits_again() {
     click(&mut h, "Fit video");
     let fb = &h.state().feedback;
     assert!(fb.zoom.is_fitted(), "{:?}", fb.zoom);
-    assert_eq!(
-        fb.video_transform
-            .unwrap()
-            .transform_pos(egui::pos2(0.0, 0.0)),
-        rect.min
-    );
+    let back = fb
+        .video_transform
+        .unwrap()
+        .transform_pos(egui::pos2(0.0, 0.0));
+    assert!((back - rect.min).length() < 0.01, "{back:?} {rect:?}");
     drop(h);
     let _ = std::fs::remove_dir_all(&root);
 }

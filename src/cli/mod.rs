@@ -9,8 +9,8 @@ use std::io::BufRead;
 use std::path::PathBuf;
 
 mod calibrate;
-mod export_clip;
 pub mod desktop;
+mod export_clip;
 mod feedback_bench;
 mod inspect;
 mod record;

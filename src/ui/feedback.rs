@@ -271,7 +271,7 @@ fn video(ui: &mut egui::Ui, ctx: &egui::Context, fb: &mut FeedbackState, avail: 
             if let Some((shown, tex)) = cache.get(ctx, want, prefetch) {
                 fb.shown_frame = Some(shown);
                 let px = tex.size_vec2();
-                let w = avail.x.min((avail.y - 150.0).max(100.0) * px.x / px.y);
+                let w = avail.x.min((avail.y - 215.0).max(100.0) * px.x / px.y);
                 let layer = video_view::Layer {
                     texture: tex.id(),
                     size_px: px,

@@ -279,7 +279,11 @@ pub fn transport(ui: &mut egui::Ui, fb: &mut FeedbackState, width: f32) {
     let mut c = run.since_start_s(fb.traces.cursor_s);
     ui.spacing_mut().slider_width = (width - 180.0).max(80.0);
     if ui
-        .add(egui::Slider::new(&mut c, 0.0..=(b - a)).suffix(" s").text("scrub"))
+        .add(
+            egui::Slider::new(&mut c, 0.0..=(b - a))
+                .suffix(" s")
+                .text("scrub"),
+        )
         .changed()
     {
         fb.traces.cursor_s = a + c;
