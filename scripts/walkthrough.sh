@@ -15,7 +15,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-target/release/poolside}
 OUT=${1:-docs/screenshots}
-for size in 1280x800 1920x1080; do
+# SIZES="1280x800 1920x1080" asks for both; the 1920×1080 window still
+# opens at 1280×800 under Xvfb (POOLSIDE_WINDOW_SIZE is not yet honoured
+# there: open question), so the default is the one size that is right.
+for size in ${SIZES:-1280x800}; do
   dir=$OUT
   [ "$size" = 1280x800 ] || dir=$OUT/$size
   mkdir -p "$dir"
