@@ -15,10 +15,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-target/release/poolside}
 OUT=${1:-docs/screenshots}
-# SIZES="1280x800 1920x1080" asks for both; the 1920×1080 window still
-# opens at 1280×800 under Xvfb (POOLSIDE_WINDOW_SIZE is not yet honoured
-# there: open question), so the default is the one size that is right.
-for size in ${SIZES:-1280x800}; do
+# Each size starts from empty app storage (XDG_DATA_HOME), as a new user
+# does: a window size and panel widths saved by an earlier run would win.
+for size in ${SIZES:-1280x800 1920x1080}; do
   dir=$OUT
   [ "$size" = 1280x800 ] || dir=$OUT/$size
   mkdir -p "$dir"
@@ -29,7 +28,7 @@ for size in ${SIZES:-1280x800}; do
   Xvfb :97 -screen 0 "${size}x24" -nolisten tcp >/dev/null 2>&1 &
   xvfb=$!
   sleep 1
-  DISPLAY=:97 POOLSIDE_WINDOW_SIZE=$size POOLSIDE_DATA="$DATA" POOLSIDE_WALKTHROUGH="$dir" "$BIN" || true
+  DISPLAY=:97 XDG_DATA_HOME=$(mktemp -d) POOLSIDE_WINDOW_SIZE=$size POOLSIDE_DATA="$DATA" POOLSIDE_WALKTHROUGH="$dir" "$BIN" || true
   kill $xvfb; wait $xvfb 2>/dev/null || true
   if [ "$size" = 1280x800 ]; then
     png=$(ls "$DATA"/exports/*_feedback.png | head -1)
