@@ -32,29 +32,6 @@ fn good_daq_lines(bytes: &[u8]) -> usize {
         .count()
 }
 
-/// Whether ffprobe (from ffmpeg) is there to check the file in a standard
-/// tool. Absent, the check is skipped and said so, except in CI (`CI` set),
-/// where `.ci/run` installs it and its absence is a failure.
-fn have_ffprobe(test: &str) -> bool {
-    let found = std::process::Command::new("ffprobe")
-        .arg("-version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !found {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "ffprobe is missing in CI: .ci/run installs ffmpeg"
-        );
-        // Straight to stderr: the test harness captures `eprintln!`.
-        use std::io::Write;
-        let _ = writeln!(
-            std::io::stderr(),
-            "skipped: {test}: its ffprobe check needs ffmpeg (apt-get install ffmpeg)"
-        );
-    }
-    found
-}
-
 fn ffprobe_frames(path: &Path) -> u64 {
     let out = Command::new("ffprobe")
         .args([
@@ -157,7 +134,7 @@ fn a_killed_and_damaged_run_is_recovered_whole() {
         "video and frame list differ by more than 100 ms at 50 fps: {v:?}"
     );
     assert!(stdout.contains("index written into the file"), "{stdout}");
-    if have_ffprobe("a_killed_and_damaged_run_is_recovered_whole") {
+    if common::have_ffprobe("a_killed_and_damaged_run_is_recovered_whole") {
         assert_eq!(
             ffprobe_frames(&run.join("video.avi")),
             v.frames_in_file,

@@ -23,15 +23,7 @@ use std::time::{Duration, Instant};
 use ui_helpers::{click, enabled, harness, rig_up, wait};
 
 fn settings(root: &Path) -> Settings {
-    Settings {
-        data_root: root.to_path_buf(),
-        session_name: "2026-01-01_uitest".into(),
-        athlete_id: "T1".into(),
-        countdown_s: 0.5,
-        zero_s: 0.3,
-        calibration_record_s: 0.4,
-        ..Default::default()
-    }
+    ui_helpers::test_settings(root)
 }
 
 #[test]

@@ -24,12 +24,7 @@ use std::path::{Path, PathBuf};
 use ui_helpers::{click, harness, wait};
 
 fn settings(root: &Path) -> Settings {
-    Settings {
-        data_root: root.to_path_buf(),
-        session_name: "2026-01-01_uitest".into(),
-        athlete_id: "T1".into(),
-        ..Default::default()
-    }
+    ui_helpers::test_settings(root)
 }
 
 /// A 12 s run (DAQ from 100 s) with 200 frames of 320×240 at 50 fps.

@@ -24,14 +24,7 @@ use std::path::{Path, PathBuf};
 use ui_helpers::{click, enabled, wait};
 
 fn settings(root: &Path) -> Settings {
-    Settings {
-        data_root: root.to_path_buf(),
-        session_name: "2026-01-01_uitest".into(),
-        athlete_id: "T1".into(),
-        countdown_s: 0.5,
-        zero_s: 0.3,
-        ..Default::default()
-    }
+    ui_helpers::test_settings(root)
 }
 
 /// A harness on the app at a window size.

@@ -21,15 +21,7 @@ use poolside::ui::traces::ROW_MIN_H;
 use std::path::{Path, PathBuf};
 
 fn settings(root: &Path) -> Settings {
-    Settings {
-        data_root: root.to_path_buf(),
-        session_name: "2026-01-01_uitest".into(),
-        athlete_id: "T1".into(),
-        countdown_s: 0.5,
-        zero_s: 0.3,
-        calibration_record_s: 0.4,
-        ..Default::default()
-    }
+    ui_helpers::test_settings(root)
 }
 
 /// A 12 s run on the session clock from 100 s: velocity a 1.5 Hz sine, the

@@ -15,29 +15,6 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Whether ffprobe (from ffmpeg) is there to check the file in a standard
-/// tool. Absent, the check is skipped and said so, except in CI (`CI` set),
-/// where `.ci/run` installs it and its absence is a failure.
-fn have_ffprobe(test: &str) -> bool {
-    let found = std::process::Command::new("ffprobe")
-        .arg("-version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !found {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "ffprobe is missing in CI: .ci/run installs ffmpeg"
-        );
-        // Straight to stderr: the test harness captures `eprintln!`.
-        use std::io::Write;
-        let _ = writeln!(
-            std::io::stderr(),
-            "skipped: {test}: its ffprobe check needs ffmpeg (apt-get install ffmpeg)"
-        );
-    }
-    found
-}
-
 fn offset_ms(run: &std::path::Path) -> (f64, usize) {
     let m = RunMeta::load(run).unwrap();
     assert!(m.sync.verified, "{:?}", m.sync);
@@ -48,7 +25,7 @@ fn offset_ms(run: &std::path::Path) -> (f64, usize) {
 /// every frame has a timestamp, inspect prints frames, drops and the offset.
 #[test]
 fn video_opens_in_ffprobe_with_every_frame_stamped() {
-    if !have_ffprobe("video_opens_in_ffprobe_with_every_frame_stamped") {
+    if !common::have_ffprobe("video_opens_in_ffprobe_with_every_frame_stamped") {
         return;
     }
     let _one = one_at_a_time();

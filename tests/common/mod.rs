@@ -110,3 +110,26 @@ impl Recorder {
         (status, err)
     }
 }
+
+/// Whether ffprobe (from ffmpeg) is there to check the file in a standard
+/// tool. Absent, the check is skipped and said so, except in CI (`CI` set),
+/// where `.ci/run` installs it and its absence is a failure.
+pub fn have_ffprobe(test: &str) -> bool {
+    let found = std::process::Command::new("ffprobe")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "ffprobe is missing in CI: .ci/run installs ffmpeg"
+        );
+        // Straight to stderr: the test harness captures `eprintln!`.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "skipped: {test}: its ffprobe check needs ffmpeg (apt-get install ffmpeg)"
+        );
+    }
+    found
+}

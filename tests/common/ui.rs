@@ -6,6 +6,8 @@ use eframe::egui;
 use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use poolside::ui::app::App;
+use poolside::ui::settings::Settings;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 pub fn harness(app: App) -> Harness<'static, App> {
@@ -44,4 +46,18 @@ pub fn rig_up(h: &mut Harness<'static, App>) {
     wait(h, "the simulated rig", 20.0, |a| {
         a.rig_ready() && a.status.daq_connected
     });
+}
+
+/// The UI tests' settings: a data folder of their own, short countdown,
+/// zero and calibration recordings (the simulated rig answers at once).
+pub fn test_settings(root: &Path) -> Settings {
+    Settings {
+        data_root: root.to_path_buf(),
+        session_name: "2026-01-01_uitest".into(),
+        athlete_id: "T1".into(),
+        countdown_s: 0.5,
+        zero_s: 0.3,
+        calibration_record_s: 0.4,
+        ..Default::default()
+    }
 }
