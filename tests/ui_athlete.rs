@@ -30,16 +30,7 @@ use std::time::{Duration, Instant};
 fn run_folder(session: &Path, name: &str, v: f64) -> PathBuf {
     let dir = session.join(name);
     std::fs::create_dir_all(&dir).unwrap();
-    let n = 12_000;
-    let t: Vec<f64> = (0..n).map(|i| 100.0 + i as f64 * 1e-3).collect();
-    let vel: Vec<f64> = t
-        .iter()
-        .map(|&x| v + 0.1 * (2.0 * std::f64::consts::PI * 1.5 * x).sin())
-        .collect();
-    let mut d = vec![0.0; n];
-    for i in 1..n {
-        d[i] = d[i - 1] + 0.5 * (vel[i] + vel[i - 1]) * 1e-3;
-    }
+    let (n, t, vel, d) = ui_helpers::swim_trace(v, 0.0);
     let sig = Signals {
         line_m: d.clone(),
         distance_m: d.clone(),

@@ -59,16 +59,7 @@ fn run_with_video(
     use poolside::video::avi::AviWriter;
     let dir = root.join(SESSION).join(name);
     std::fs::create_dir_all(&dir).unwrap();
-    let n = 12_000;
-    let t: Vec<f64> = (0..n).map(|i| 100.0 + i as f64 * 1e-3).collect();
-    let vel: Vec<f64> = t
-        .iter()
-        .map(|&x| 1.8 + 0.1 * (2.0 * std::f64::consts::PI * 1.5 * (x - phase_s)).sin())
-        .collect();
-    let mut d = vec![0.0; n];
-    for i in 1..n {
-        d[i] = d[i - 1] + 0.5 * (vel[i] + vel[i - 1]) * 1e-3;
-    }
+    let (n, t, vel, d) = ui_helpers::swim_trace(1.8, phase_s);
     let sig = Signals {
         line_m: d.clone(),
         distance_m: d,

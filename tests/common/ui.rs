@@ -61,3 +61,20 @@ pub fn test_settings(root: &Path) -> Settings {
         ..Default::default()
     }
 }
+
+/// 12 s of a swim from 100 s on the session clock at 1 kHz: velocity
+/// `v` ± 0.1 m/s at 1.5 Hz (shifted by `phase_s`) and the distance it
+/// integrates to. Returns (samples, t, velocity, distance).
+pub fn swim_trace(v: f64, phase_s: f64) -> (usize, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let n = 12_000;
+    let t: Vec<f64> = (0..n).map(|i| 100.0 + i as f64 * 1e-3).collect();
+    let vel: Vec<f64> = t
+        .iter()
+        .map(|&x| v + 0.1 * (2.0 * std::f64::consts::PI * 1.5 * (x - phase_s)).sin())
+        .collect();
+    let mut d = vec![0.0; n];
+    for i in 1..n {
+        d[i] = d[i - 1] + 0.5 * (vel[i] + vel[i - 1]) * 1e-3;
+    }
+    (n, t, vel, d)
+}
