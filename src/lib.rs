@@ -29,6 +29,7 @@ pub mod rng;
 pub mod run;
 pub mod sim;
 pub mod solve_run;
+pub mod study;
 pub mod station;
 pub mod text;
 pub mod ui;
