@@ -97,6 +97,15 @@ chroot "$root" env DEBIAN_FRONTEND=noninteractive apt-get update -qq
 # shellcheck disable=SC2086
 chroot "$root" env DEBIAN_FRONTEND=noninteractive \
   apt-get install -y -qq --no-install-recommends gcc libc6-dev ca-certificates $extra >/dev/null
+# Certificate authorities the host adds to the system's (an egress proxy
+# that re-signs TLS, a campus CA): without them cargo cannot reach
+# crates.io from inside. A machine without a proxy needs none of this.
+if ls /usr/local/share/ca-certificates/*.crt >/dev/null 2>&1; then
+  mkdir -p "$root/usr/local/share/ca-certificates"
+  cp /usr/local/share/ca-certificates/*.crt "$root/usr/local/share/ca-certificates/"
+  chroot "$root" update-ca-certificates >/dev/null 2>&1 || true
+  echo "  host CA certificates added: $(ls /usr/local/share/ca-certificates/*.crt | xargs -n1 basename | tr '\n' ' ')"
+fi
 chroot "$root" sh -c 'for t in pkg-config clang ffmpeg ffprobe python3 git; do command -v $t >/dev/null && echo "  present: $t"; done; ls /usr/lib/x86_64-linux-gnu/libclang* 2>/dev/null; true'
 
 # The host's toolchain, read-only; the cargo home in the chroot is its own.
