@@ -29,11 +29,11 @@ pub fn figures_of(out: &SolveOutput) -> (Figures, String) {
     let verdict = r.quality.verdict.as_str().to_string();
     let mut f = Figures::new();
     if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(&r) {
-        for (k, v) in m {
-            if let Some(x) = v.as_f64().filter(|x| x.is_finite()) {
-                if !v.is_boolean() {
-                    f.insert(k, x);
-                }
+        // The solve's wall time is not a result: leaving it out keeps a
+        // study's outputs bit-for-bit reproducible.
+        for (k, v) in m.into_iter().filter(|(k, _)| k != "solve_seconds") {
+            if let Some(x) = v.as_f64().filter(|x| x.is_finite() && !v.is_boolean()) {
+                f.insert(k, x);
             }
         }
     }

@@ -247,15 +247,18 @@ fn settings_bar(
         ui.separator();
         ui.selectable_value(&mut cs.layout, Layout::SideBySide, "Side by side");
         ui.selectable_value(&mut cs.layout, Layout::Superimposed, "Superimposed");
+    });
+    // The opacity starts the second row: after two run names at 1280 px a
+    // slider with its label no longer fits on the first (it was cut off).
+    ui.horizontal_wrapped(|ui| {
         if cs.layout == Layout::Superimposed {
             ui.add(
                 egui::Slider::new(&mut cs.opacity, 0.0..=1.0)
                     .text("B opacity")
                     .max_decimals(2),
             );
+            ui.separator();
         }
-    });
-    ui.horizontal_wrapped(|ui| {
         ui.label("Align on");
         for on in [AlignOn::FirstLed, AlignOn::KickStart, AlignOn::RunStart] {
             ui.selectable_value(&mut cs.align_on, on, on.label());
