@@ -130,7 +130,10 @@ fn fourier_fit_recovers_the_virtual_swimmers_harmonics() {
             .sum();
         (s / t.len() as f64).sqrt()
     };
-    println!("heave: RMS {:.2} mm from the swimmer's hip height", 1e3 * rms);
+    println!(
+        "heave: RMS {:.2} mm from the swimmer's hip height",
+        1e3 * rms
+    );
     // Its oscillation is centimetres; the smoothing takes a few per cent of
     // its second harmonic.
     assert!(rms < 2e-3, "{rms} m");
@@ -157,7 +160,9 @@ fn coefficients_are_settable_by_name_and_scaling_leaves_the_means() {
             before.angles[i].get(Joint::Hip)
         );
     }
-    for bad in ["knee", "knee.c1", "knee.a0", "knee.a4", "elbow.a1", "heave.x"] {
+    for bad in [
+        "knee", "knee.c1", "knee.a0", "knee.a4", "elbow.a1", "heave.x",
+    ] {
         assert!(g.get(bad).is_err(), "{bad}");
     }
     assert!(g.get("heave.b3").is_ok());
@@ -243,8 +248,18 @@ fn k_one_reproduces_the_base_run() {
     // The swimmer's angles are exact Fourier series and its heave nearly
     // so: what is left is the smoothing's ends and the heave's RMS of about
     // a millimetre, worth well under 1 % of thrust and work.
-    for k in ["mean_thrust_n", "work_out_j", "muscle_work_j", "mean_max_activity"] {
-        assert!(rel(f(&sf, k), f(&bf, k)) < 0.01, "{k}: {} vs {}", f(&sf, k), f(&bf, k));
+    for k in [
+        "mean_thrust_n",
+        "work_out_j",
+        "muscle_work_j",
+        "mean_max_activity",
+    ] {
+        assert!(
+            rel(f(&sf, k), f(&bf, k)) < 0.01,
+            "{k}: {} vs {}",
+            f(&sf, k),
+            f(&bf, k)
+        );
     }
     // 2. The constant mean speed in place of the measured series.
     let run = s.tune(1.0);
@@ -258,9 +273,11 @@ fn k_one_reproduces_the_base_run() {
     );
     assert_eq!(first.velocity_m_s, v0);
     // The tow-line speed swings ±0.16 m/s (8 %) about its mean with the
-    // kick; thrust falls with speed, and its mean over a swinging speed
-    // differs from the thrust at the mean speed by a few per cent at most.
-    assert!(rel(first.mean_thrust_n, f(&bf, "mean_thrust_n")) < 0.05);
+    // kick; the reactive thrust's mean depends on the speed through the
+    // U ∂h/∂x part of the tail's lateral velocity, whose mean over a swing
+    // of ±8 % moves by ~(0.08)²/2 ≈ 0.3 % of it: allowed 1 % (measured
+    // +0.02 %).
+    assert!(rel(first.mean_thrust_n, f(&bf, "mean_thrust_n")) < 0.01);
     // 3. The iteration from there.
     let it = &run.iteration;
     let out = run.output.as_ref().unwrap();
@@ -280,11 +297,47 @@ fn k_one_reproduces_the_base_run() {
         f(&bf, "strouhal"),
     );
     assert!(it.converged);
-    // V² ∝ T̄ at a fixed drag: a thrust off by ≤ 5 % moves the speed by
-    // ≤ 2.5 %, less as thrust falls with speed.
-    assert!(rel(it.velocity_m_s, v0) < 0.025);
-    for k in ["mean_thrust_n", "work_out_j", "muscle_work_j", "propulsive_efficiency", "strouhal"] {
-        assert!(rel(f(&rf, k), f(&bf, k)) < 0.06, "{k}: {} vs {}", f(&rf, k), f(&bf, k));
+    // V² ∝ T̄ at a fixed drag: a thrust off by ≤ 1 % moves the speed by
+    // ≤ 0.5 % (measured 0.01 %).
+    assert!(rel(it.velocity_m_s, v0) < 0.005);
+    // Thrust, muscle work, activity and Strouhal number come back within
+    // 1 % (the thrust was within 0.1 % at the base's speed and V within
+    // 0.5 %; St = A f / V).
+    for k in [
+        "mean_thrust_n",
+        "muscle_work_j",
+        "mean_max_activity",
+        "strouhal",
+    ] {
+        assert!(
+            rel(f(&rf, k), f(&bf, k)) < 0.01,
+            "{k}: {} vs {}",
+            f(&rf, k),
+            f(&bf, k)
+        );
+    }
+    // W_O = ∫ T̄(t) U(t) dt: at a constant speed it is T̄ V × the solved
+    // span exactly (an identity, to the 1 % of the span's ends on the
+    // resampled grid); with the measured speed it also holds the
+    // covariance of thrust and the speed's ±8 % swing, which a constant
+    // speed cannot have: measured +6.1 %, so W_O and η_P = W_O / W_M are
+    // allowed 8 % from the base's.
+    let span = f(&rf, "solved_to_s") - f(&rf, "solved_from_s");
+    let identity = f(&rf, "mean_thrust_n") * it.velocity_m_s * span;
+    println!(
+        "W_O at constant speed {:.2} J, T̄ V span {:.2} J; base (measured speed) {:.2} J",
+        f(&rf, "work_out_j"),
+        identity,
+        f(&bf, "work_out_j")
+    );
+    assert!(rel(f(&rf, "work_out_j"), identity) < 0.01);
+    for k in ["work_out_j", "propulsive_efficiency"] {
+        assert!(
+            rel(f(&rf, k), f(&bf, k)) < 0.08,
+            "{k}: {} vs {}",
+            f(&rf, k),
+            f(&bf, k)
+        );
     }
 }
 
@@ -310,7 +363,9 @@ fn the_study_converges_for_k_0_8_to_1_2_and_thrust_and_work_grow_with_k() {
     ] {
         let p = dir.join(f);
         assert!(
-            std::fs::metadata(&p).map(|m| m.len() > 100).unwrap_or(false),
+            std::fs::metadata(&p)
+                .map(|m| m.len() > 100)
+                .unwrap_or(false),
             "{}",
             p.display()
         );
@@ -319,7 +374,8 @@ fn the_study_converges_for_k_0_8_to_1_2_and_thrust_and_work_grow_with_k() {
     assert_eq!(csv.lines().count(), 10);
     let _ = std::fs::remove_dir_all(&dir);
     let d = s.drag();
-    let get = |e: &poolside::study::Evaluation, k: &str| e.outputs.get(k).copied().unwrap_or(f64::NAN);
+    let get =
+        |e: &poolside::study::Evaluation, k: &str| e.outputs.get(k).copied().unwrap_or(f64::NAN);
     for e in &done {
         assert!(e.error.is_none(), "{}: {:?}", e.case, e.error);
         assert_eq!(get(e, "converged"), 1.0, "{}", e.case);
@@ -330,7 +386,11 @@ fn the_study_converges_for_k_0_8_to_1_2_and_thrust_and_work_grow_with_k() {
         let v = get(e, "velocity_m_s");
         let drag = 0.5 * d.rho_kg_m3 * v * v * d.drag_coefficient * d.area_m2;
         let t = get(e, "mean_thrust_n");
-        assert!((drag / t - 1.0).abs() < 0.005, "{}: drag {drag} thrust {t}", e.case);
+        assert!(
+            (drag / t - 1.0).abs() < 0.005,
+            "{}: drag {drag} thrust {t}",
+            e.case
+        );
         assert_eq!(get(e, "mean_velocity_m_s"), v);
     }
     for w in done.windows(2) {

@@ -136,7 +136,11 @@ fn fit_series(
     let fitted = &a * &c;
     let mean_y = y.iter().sum::<f64>() / n as f64;
     let ss_tot: f64 = y.iter().map(|v| (v - mean_y).powi(2)).sum();
-    let ss_res: f64 = y.iter().zip(fitted.iter()).map(|(v, f)| (v - f).powi(2)).sum();
+    let ss_res: f64 = y
+        .iter()
+        .zip(fitted.iter())
+        .map(|(v, f)| (v - f).powi(2))
+        .sum();
     let q = FitQuality {
         // A constant series is held exactly by its mean.
         r_squared: if ss_tot > 0.0 {

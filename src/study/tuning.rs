@@ -25,7 +25,7 @@ use super::fourier::FourierKinematics;
 use super::{BaseRun, Evaluation, Plan, Study, StudyError, Task, figures_of, seed_for};
 use crate::body::points::{N_POINTS, PointSeries, Units};
 use crate::body::{Joint, Landmark};
-use crate::model::chain::{SolveInput, SolveOutput, Smoothing, VelocityInput, solve_chain};
+use crate::model::chain::{Smoothing, SolveInput, SolveOutput, VelocityInput, solve_chain};
 use crate::model::kinematics::rebuild_points;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -470,7 +470,9 @@ impl TuningStudy {
             )));
         }
         if settings.max_iterations == 0 {
-            return Err(StudyError::Settings("max_iterations must be at least 1".into()));
+            return Err(StudyError::Settings(
+                "max_iterations must be at least 1".into(),
+            ));
         }
         if !(settings.relaxation > 0.0 && settings.relaxation <= 1.0) {
             return Err(StudyError::Settings(format!(
@@ -727,12 +729,15 @@ impl Study for TuningStudy {
             if self.joints.len() == Joint::ALL.len() {
                 "all joints".to_string()
             } else {
-                self.joints.iter().map(|j| j.name()).collect::<Vec<_>>().join(", ")
+                self.joints
+                    .iter()
+                    .map(|j| j.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             },
             self.fourier.harmonics
         );
-        let figures = write_figures(dir, "tuning", &title, &panels)
-            .map_err(StudyError::Store)?;
+        let figures = write_figures(dir, "tuning", &title, &panels).map_err(StudyError::Store)?;
         // summary.md
         let d = &self.drag;
         let (bf, _) = self.base.figures();
@@ -805,9 +810,12 @@ impl Study for TuningStudy {
         let failed: Vec<String> = rows
             .iter()
             .filter_map(|e| {
-                e.error
-                    .as_ref()
-                    .map(|x| format!("- {}: {x}", Self::case(e.inputs.get("k").copied().unwrap_or(f64::NAN))))
+                e.error.as_ref().map(|x| {
+                    format!(
+                        "- {}: {x}",
+                        Self::case(e.inputs.get("k").copied().unwrap_or(f64::NAN))
+                    )
+                })
             })
             .collect();
         if !failed.is_empty() {
@@ -926,7 +934,11 @@ where
             (y0, y1) = (0.0, 1.0);
         }
         let pad = |a: f64, b: f64| {
-            let d = if b > a { 0.08 * (b - a) } else { 0.05 * a.abs().max(1e-3) };
+            let d = if b > a {
+                0.08 * (b - a)
+            } else {
+                0.05 * a.abs().max(1e-3)
+            };
             (a - d, b + d)
         };
         let (x0, x1) = pad(x0, x1);
