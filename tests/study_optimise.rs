@@ -137,10 +137,10 @@ fn nsga2_with_a_large_budget_converges_to_zdt1s_front() {
     let d = igd_of(&h, h.len());
     let early = igd_of(&h, 500);
     println!("NSGA-II ZDT1 d=6: IGD after 500 {early:.4}, after 10000 {d:.5}");
-    // 100 well-spread points on a front of length ≈ 1.48 lie ≈ 0.015
-    // apart, so an IGD (mean nearest distance from 501 reference points)
-    // of a converged, evenly spread population is ≈ 0.004; 0.01 allows
-    // uneven spread, not a front left behind.
+    // The front of every evaluation (thousands of points near the front,
+    // not just the last 100) lies well within 0.01 of the true one once
+    // converged; a population stuck at g > 1 (as after 500) is tens of
+    // times farther.
     assert!(d < 0.01, "{d}");
     assert!(d < early);
     // Deterministic from the seed.
@@ -198,7 +198,15 @@ fn the_base_coefficients_give_the_base_run_back() {
     let (bf, _) = base.figures();
     let joints = [poolside::body::Joint::Hip, poolside::body::Joint::PelvisThorax, poolside::body::Joint::PelvicPitch];
     let objectives = vec![Objective::parse("max:mean_thrust_n").unwrap(), Objective::parse("min:work_out_j").unwrap()];
-    for (form, tol) in [(AngleForm::Residual, 1e-6), (AngleForm::Pure, 0.02)] {
+    // The base's own angles through `input_with_angles`: the points are
+    // rebuilt from the filtered angles and hip path, so the toe path (and
+    // with it a kick boundary) can differ from the measured one by the
+    // filter; that difference is the floor for both forms below.
+    let rebase = poolside::study::Task::default().solve(&base.input_with_angles(&base.output.angles));
+    // Tolerances: residual, the re-solve's own 2 % (kick boundaries);
+    // pure, 3 %: the virtual swimmer's joints move in few harmonics of the
+    // kick, so the five-term series carries nearly all of them.
+    for (form, tol) in [(AngleForm::Residual, 0.02), (AngleForm::Pure, 0.03)] {
         let params = FourierParams::from_base(&base.output, &joints, form, &BoundsSettings::default()).unwrap();
         // The bounds contain the base, with the stated margin.
         for j in 0..3 {
@@ -215,17 +223,21 @@ fn the_base_coefficients_give_the_base_run_back() {
         let p = SwimmerProblem { base: base.clone(), params, objectives: objectives.clone() };
         let e = p.solve_task(&poolside::study::Task { inputs: p.inputs(&x), ..Default::default() });
         assert!(e.error.is_none(), "{:?}", e.error);
-        let rel = |k: &str| (e.outputs[k] - bf[k]).abs() / bf[k].abs();
-        println!("{form:?}: angles within {worst:.2e} rad; thrust {:.4} vs base {:.4} N, W_O {:.4} vs {:.4} J", e.outputs["mean_thrust_n"], bf["mean_thrust_n"], e.outputs["work_out_j"], bf["work_out_j"]);
-        // Residual: the same angles through the same chain (the points are
-        // rebuilt from them, so only rounding differs). Pure: the virtual
-        // swimmer's hip, pelvis and trunk move in the kick frequency's
-        // first two harmonics plus the chain's filter, so the five-term
-        // series carries them to within 2 % of the figures.
+        let rel = |a: &Evaluation, k: &str, b: f64| (a.outputs[k] - b).abs() / b.abs();
+        println!(
+            "{form:?}: angles within {worst:.2e} rad; thrust {:.5} (re-solved base {:.5}, base {:.5}) N, W_O {:.5} ({:.5}, {:.5}) J",
+            e.outputs["mean_thrust_n"], rebase.outputs["mean_thrust_n"], bf["mean_thrust_n"],
+            e.outputs["work_out_j"], rebase.outputs["work_out_j"], bf["work_out_j"]
+        );
         if form == AngleForm::Residual {
+            // The same angles through the same chain: the same figures as
+            // the base's angles re-solved, to rounding.
             assert!(worst < 1e-12);
+            for k in ["mean_thrust_n", "work_out_j"] {
+                assert!(rel(&e, k, rebase.outputs[k]) < 1e-9, "{k}");
+            }
         }
-        assert!(rel("mean_thrust_n") < tol && rel("work_out_j") < tol, "{form:?}: {} {}", rel("mean_thrust_n"), rel("work_out_j"));
+        assert!(rel(&e, "mean_thrust_n", bf["mean_thrust_n"]) < tol && rel(&e, "work_out_j", bf["work_out_j"]) < tol, "{form:?}");
     }
 }
 
@@ -310,4 +322,36 @@ fn bad_settings_are_refused() {
     }
     let good = serde_json::json!({"objectives": ["max:mean_thrust_n", "min:work_out_j"]});
     assert!(OptimiseStudy::from_settings(good, base, 1).is_ok());
+}
+
+/// The thesis's study itself (75 + 150 evaluations, muscles on, 10 kicks
+/// of the virtual swimmer), timed; no direct search. Run with
+/// `cargo test --test study_optimise -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn the_chapter_7_study_on_the_virtual_swimmer_timed() {
+    let input = poolside::bench::synthetic_solve_input_for(10, poolside::sim::swimmer::Technique::T1);
+    let base = Arc::new(BaseRun::solve(input).unwrap());
+    let st = OptimiseStudy::from_settings(serde_json::json!({"nsga2_evaluations": 0}), base, 1).unwrap();
+    let t0 = std::time::Instant::now();
+    let mut done: Vec<Evaluation> = Vec::new();
+    let mut plan_s = 0.0;
+    loop {
+        let tp = std::time::Instant::now();
+        let plan = st.plan(&done);
+        plan_s += tp.elapsed().as_secs_f64();
+        match plan {
+            Plan::Finished => break,
+            Plan::Evaluate(tasks) => {
+                use rayon::prelude::*;
+                let fresh: Vec<Evaluation> = tasks.par_iter().filter(|t| !done.iter().any(|e| e.index == t.index)).map(|t| st.evaluate(t)).collect();
+                done.extend(fresh);
+                done.sort_by_key(|e| e.index);
+            }
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("poolside-optimise-ch7-{}", std::process::id()));
+    let md = st.summarise(&done, &dir).unwrap();
+    println!("{md}\nwall {:.1} s, of which planning (Kriging + EHVI) {plan_s:.1} s; files in {}", t0.elapsed().as_secs_f64(), dir.display());
+    assert_eq!(done.len(), 225);
 }
