@@ -3,16 +3,19 @@
 //! NSGA-II against ZDT1's known front, determinism, and the swimmer problem
 //! against its base run.
 
+use poolside::study::optimise::OptimiseStudy;
 use poolside::study::optimise::nsga2::{self, Nsga2Settings};
 use poolside::study::optimise::params::{AngleForm, BoundsSettings, FourierParams};
 use poolside::study::optimise::pareto::{
-    crowding_distance, generational_distance, hypervolume_2d, igd, non_dominated, non_dominated_sort,
+    crowding_distance, generational_distance, hypervolume_2d, igd, non_dominated,
+    non_dominated_sort,
 };
 use poolside::study::optimise::problem::{History, Problem};
-use poolside::study::optimise::surrogate::{Surrogate, SurrogateSettings, ehvi_2d, initial_design, normal_cdf};
+use poolside::study::optimise::surrogate::{
+    Surrogate, SurrogateSettings, ehvi_2d, initial_design, normal_cdf,
+};
 use poolside::study::optimise::swimmer::{Objective, SwimmerProblem};
 use poolside::study::optimise::zdt::Zdt1;
-use poolside::study::optimise::OptimiseStudy;
 use poolside::study::{BaseRun, Evaluation, Plan, Study};
 use std::sync::Arc;
 
@@ -20,7 +23,14 @@ use std::sync::Arc;
 fn non_dominated_sort_and_crowding_match_a_hand_worked_set() {
     // (1,5) (2,3) (4,1) are mutually non-dominated; (3,4) is beaten by
     // (2,3) only; (5,5) by all but itself; (2,3) twice is a tie.
-    let f = vec![vec![1.0, 5.0], vec![2.0, 3.0], vec![3.0, 4.0], vec![4.0, 1.0], vec![5.0, 5.0], vec![2.0, 3.0]];
+    let f = vec![
+        vec![1.0, 5.0],
+        vec![2.0, 3.0],
+        vec![3.0, 4.0],
+        vec![4.0, 1.0],
+        vec![5.0, 5.0],
+        vec![2.0, 3.0],
+    ];
     let fronts = non_dominated_sort(&f);
     assert_eq!(fronts, vec![vec![0, 1, 3, 5], vec![2], vec![4]]);
     // The duplicate counts once.
@@ -43,7 +53,10 @@ fn hypervolume_matches_hand_computed_and_analytic_values() {
     // ZDT1's front f2 = 1 − √f1 to (1.1, 1.1): ∫0..1 (0.1 + √x) dx + 0.1·1.1
     // = 0.1 + 2/3 + 0.11. A staircase of 2001 points falls short of the
     // curve by under Σ Δf1·Δf2 ≤ 1/2000.
-    let front: Vec<[f64; 2]> = Zdt1::true_front(2001).iter().map(|v| [v[0], v[1]]).collect();
+    let front: Vec<[f64; 2]> = Zdt1::true_front(2001)
+        .iter()
+        .map(|v| [v[0], v[1]])
+        .collect();
     let hv = hypervolume_2d(&front, [1.1, 1.1]);
     let exact = 0.1 + 2.0 / 3.0 + 0.11;
     assert!(hv < exact && exact - hv < 5e-4, "hv {hv} exact {exact}");
@@ -62,7 +75,8 @@ fn ehvi_matches_a_monte_carlo_estimate_and_the_deterministic_limit() {
     let r = [1.1, 1.1];
     // σ → 0: the improvement of the point itself.
     let mu = [0.3, 0.3];
-    let hvi = hypervolume_2d(&[stairs[0], stairs[1], stairs[2], mu], r) - hypervolume_2d(&stairs, r);
+    let hvi =
+        hypervolume_2d(&[stairs[0], stairs[1], stairs[2], mu], r) - hypervolume_2d(&stairs, r);
     assert!((ehvi_2d(mu, [0.0, 0.0], &stairs, r) - hvi).abs() < 1e-12);
     // A second method: the mean improvement of 200 000 draws (seeded).
     // Its standard error here is ~5e-4, so 3e-3 is a 6σ bar.
@@ -77,7 +91,10 @@ fn ehvi_matches_a_monte_carlo_estimate_and_the_deterministic_limit() {
     }
     let mc = sum / n as f64;
     let exact = ehvi_2d(mu, sd, &stairs, r);
-    assert!((mc - exact).abs() < 3e-3, "Monte Carlo {mc} closed form {exact}");
+    assert!(
+        (mc - exact).abs() < 3e-3,
+        "Monte Carlo {mc} closed form {exact}"
+    );
     // Φ against tabulated values (to 1e-7).
     assert!((normal_cdf(1.96) - 0.975_002_1).abs() < 2e-7);
     assert!((normal_cdf(-1.0) - 0.158_655_25).abs() < 2e-7);
@@ -118,21 +135,38 @@ fn the_surrogate_loop_finds_zdt1s_front_within_igd_0_1_with_60_evaluations() {
     assert_eq!(h.len(), 60);
     let sur = igd_of(&h, 60);
     let lhs_only = igd_of(&h, 20);
-    let n = nsga2::run(&p, &Nsga2Settings { population: 12, evaluations: 60, ..Default::default() }, 11);
+    let n = nsga2::run(
+        &p,
+        &Nsga2Settings {
+            population: 12,
+            evaluations: 60,
+            ..Default::default()
+        },
+        11,
+    );
     let direct = igd_of(&n, 60);
-    println!("ZDT1 d=6, 60 evaluations: IGD surrogate {sur:.4} (its 20-point hypercube alone {lhs_only:.4}), NSGA-II {direct:.4}; surrogate loop {secs:.1} s");
+    println!(
+        "ZDT1 d=6, 60 evaluations: IGD surrogate {sur:.4} (its 20-point hypercube alone {lhs_only:.4}), NSGA-II {direct:.4}; surrogate loop {secs:.1} s"
+    );
     // The bar: 0.1 is a tenth of the front's extent in each objective.
     // The hypercube alone is far off (its best g is several times 1), and
     // NSGA-II with the same 60 evaluations has barely started; reaching
     // 0.1 needs the models to have found x2..x6 → 0 and spread along f1.
     assert!(sur < 0.1, "surrogate IGD {sur}");
-    assert!(sur < lhs_only && sur < direct, "the infill must beat its own start and the direct search at this budget");
+    assert!(
+        sur < lhs_only && sur < direct,
+        "the infill must beat its own start and the direct search at this budget"
+    );
 }
 
 #[test]
 fn nsga2_with_a_large_budget_converges_to_zdt1s_front() {
     let p = Zdt1 { d: 6 };
-    let s = Nsga2Settings { population: 100, evaluations: 10_000, ..Default::default() };
+    let s = Nsga2Settings {
+        population: 100,
+        evaluations: 10_000,
+        ..Default::default()
+    };
     let h = nsga2::run(&p, &s, 5);
     let d = igd_of(&h, h.len());
     let early = igd_of(&h, 500);
@@ -144,13 +178,40 @@ fn nsga2_with_a_large_budget_converges_to_zdt1s_front() {
     assert!(d < 0.01, "{d}");
     assert!(d < early);
     // Deterministic from the seed.
-    assert_eq!(nsga2::run(&p, &Nsga2Settings { evaluations: 300, ..s.clone() }, 5), nsga2::run(&p, &Nsga2Settings { evaluations: 300, ..s }, 5));
+    assert_eq!(
+        nsga2::run(
+            &p,
+            &Nsga2Settings {
+                evaluations: 300,
+                ..s.clone()
+            },
+            5
+        ),
+        nsga2::run(
+            &p,
+            &Nsga2Settings {
+                evaluations: 300,
+                ..s
+            },
+            5
+        )
+    );
 }
 
 #[test]
 fn the_surrogate_loop_is_deterministic_from_the_seed() {
     let p = Zdt1 { d: 4 };
-    let s = || Surrogate::new(SurrogateSettings { initial: 10, evaluations: 16, batch: 3, candidates: 300, local_rounds: 5, retune_every: 3, likelihood_starts: 2 });
+    let s = || {
+        Surrogate::new(SurrogateSettings {
+            initial: 10,
+            evaluations: 16,
+            batch: 3,
+            candidates: 300,
+            local_rounds: 5,
+            retune_every: 3,
+            likelihood_starts: 2,
+        })
+    };
     let a = s().run(&p, 1);
     assert_eq!(a, s().run(&p, 1));
     assert_ne!(a.x, s().run(&p, 2).x);
@@ -170,24 +231,43 @@ impl Problem for Holey {
         3
     }
     fn evaluate(&self, x: &[f64]) -> Option<Vec<f64>> {
-        if x[1] > 0.7 { None } else { Zdt1 { d: 3 }.evaluate(x) }
+        if x[1] > 0.7 {
+            None
+        } else {
+            Zdt1 { d: 3 }.evaluate(x)
+        }
     }
 }
 
 #[test]
 fn failed_evaluations_are_data_and_the_loop_finishes() {
-    let s = Surrogate::new(SurrogateSettings { initial: 12, evaluations: 24, batch: 2, candidates: 400, local_rounds: 5, retune_every: 6, likelihood_starts: 2 });
+    let s = Surrogate::new(SurrogateSettings {
+        initial: 12,
+        evaluations: 24,
+        batch: 2,
+        candidates: 400,
+        local_rounds: 5,
+        retune_every: 6,
+        likelihood_starts: 2,
+    });
     let h = s.run(&Holey, 3);
     assert_eq!(h.len(), 24);
     let failed = h.f.iter().filter(|f| f.is_none()).count();
-    assert!(failed >= 2, "the hypercube puts ~30 % of its points in the hole: {failed}");
+    assert!(
+        failed >= 2,
+        "the hypercube puts ~30 % of its points in the hole: {failed}"
+    );
     // Imputed failures pull the infill away from the hole.
     let infill_failed = h.f[12..].iter().filter(|f| f.is_none()).count();
-    assert!(infill_failed <= 3, "{infill_failed} of 12 infill points failed");
+    assert!(
+        infill_failed <= 3,
+        "{infill_failed} of 12 infill points failed"
+    );
 }
 
 fn virtual_base(muscles: bool) -> Arc<BaseRun> {
-    let mut input = poolside::bench::synthetic_solve_input_for(3, poolside::sim::swimmer::Technique::T1);
+    let mut input =
+        poolside::bench::synthetic_solve_input_for(3, poolside::sim::swimmer::Technique::T1);
     input.settings.muscles = muscles;
     Arc::new(BaseRun::solve(input).expect("the virtual swimmer solves"))
 }
@@ -196,38 +276,67 @@ fn virtual_base(muscles: bool) -> Arc<BaseRun> {
 fn the_base_coefficients_give_the_base_run_back() {
     let base = virtual_base(false);
     let (bf, _) = base.figures();
-    let joints = [poolside::body::Joint::Hip, poolside::body::Joint::PelvisThorax, poolside::body::Joint::PelvicPitch];
-    let objectives = vec![Objective::parse("max:mean_thrust_n").unwrap(), Objective::parse("min:work_out_j").unwrap()];
+    let joints = [
+        poolside::body::Joint::Hip,
+        poolside::body::Joint::PelvisThorax,
+        poolside::body::Joint::PelvicPitch,
+    ];
+    let objectives = vec![
+        Objective::parse("max:mean_thrust_n").unwrap(),
+        Objective::parse("min:work_out_j").unwrap(),
+    ];
     // The base's own angles through `input_with_angles`: the points are
     // rebuilt from the filtered angles and hip path, so the toe path (and
     // with it a kick boundary) can differ from the measured one by the
     // filter; that difference is the floor for both forms below.
-    let rebase = poolside::study::Task::default().solve(&base.input_with_angles(&base.output.angles));
+    let rebase =
+        poolside::study::Task::default().solve(&base.input_with_angles(&base.output.angles));
     // Tolerances: residual, the re-solve's own 2 % (kick boundaries);
     // pure, 3 %: the virtual swimmer's joints move in few harmonics of the
     // kick, so the five-term series carries nearly all of them.
     for (form, tol) in [(AngleForm::Residual, 0.02), (AngleForm::Pure, 0.03)] {
-        let params = FourierParams::from_base(&base.output, &joints, form, &BoundsSettings::default()).unwrap();
+        let params =
+            FourierParams::from_base(&base.output, &joints, form, &BoundsSettings::default())
+                .unwrap();
         // The bounds contain the base, with the stated margin.
         for j in 0..3 {
             for t in 0..5 {
                 let (lo, c, hi) = (params.lower[j][t], params.base[j][t], params.upper[j][t]);
-                assert!(lo < c && c < hi && c - lo >= 2f64.to_radians() - 1e-12, "joint {j} term {t}: {lo} {c} {hi}");
+                assert!(
+                    lo < c && c < hi && c - lo >= 2f64.to_radians() - 1e-12,
+                    "joint {j} term {t}: {lo} {c} {hi}"
+                );
             }
             assert!((params.upper[j][0] - params.base[j][0] - 10f64.to_radians()).abs() < 1e-12);
         }
         let x = params.base_unit();
         // The residual form gives the base's angles back exactly.
         let a = params.angles(&x);
-        let worst = a.angles.iter().zip(&params.base_angles.angles).flat_map(|(p, q)| joints.map(|j| (p.get(j) - q.get(j)).abs())).fold(0.0, f64::max);
-        let p = SwimmerProblem { base: base.clone(), params, objectives: objectives.clone() };
-        let e = p.solve_task(&poolside::study::Task { inputs: p.inputs(&x), ..Default::default() });
+        let worst = a
+            .angles
+            .iter()
+            .zip(&params.base_angles.angles)
+            .flat_map(|(p, q)| joints.map(|j| (p.get(j) - q.get(j)).abs()))
+            .fold(0.0, f64::max);
+        let p = SwimmerProblem {
+            base: base.clone(),
+            params,
+            objectives: objectives.clone(),
+        };
+        let e = p.solve_task(&poolside::study::Task {
+            inputs: p.inputs(&x),
+            ..Default::default()
+        });
         assert!(e.error.is_none(), "{:?}", e.error);
         let rel = |a: &Evaluation, k: &str, b: f64| (a.outputs[k] - b).abs() / b.abs();
         println!(
             "{form:?}: angles within {worst:.2e} rad; thrust {:.5} (re-solved base {:.5}, base {:.5}) N, W_O {:.5} ({:.5}, {:.5}) J",
-            e.outputs["mean_thrust_n"], rebase.outputs["mean_thrust_n"], bf["mean_thrust_n"],
-            e.outputs["work_out_j"], rebase.outputs["work_out_j"], bf["work_out_j"]
+            e.outputs["mean_thrust_n"],
+            rebase.outputs["mean_thrust_n"],
+            bf["mean_thrust_n"],
+            e.outputs["work_out_j"],
+            rebase.outputs["work_out_j"],
+            bf["work_out_j"]
         );
         if form == AngleForm::Residual {
             // The same angles through the same chain: the same figures as
@@ -237,7 +346,11 @@ fn the_base_coefficients_give_the_base_run_back() {
                 assert!(rel(&e, k, rebase.outputs[k]) < 1e-9, "{k}");
             }
         }
-        assert!(rel(&e, "mean_thrust_n", bf["mean_thrust_n"]) < tol && rel(&e, "work_out_j", bf["work_out_j"]) < tol, "{form:?}");
+        assert!(
+            rel(&e, "mean_thrust_n", bf["mean_thrust_n"]) < tol
+                && rel(&e, "work_out_j", bf["work_out_j"]) < tol,
+            "{form:?}"
+        );
     }
 }
 
@@ -294,12 +407,24 @@ fn a_short_study_on_the_virtual_swimmer_produces_fronts_and_figures() {
     let dir = std::env::temp_dir().join(format!("poolside-optimise-test-{}", std::process::id()));
     let md = st.summarise(&done, &dir).unwrap();
     println!("{md}");
-    for f in ["evaluations.csv", "fronts.csv", "chosen.csv", "front.png", "front.svg", "angles.png", "angles.svg", "summary.md"] {
+    for f in [
+        "evaluations.csv",
+        "fronts.csv",
+        "chosen.csv",
+        "front.png",
+        "front.svg",
+        "angles.png",
+        "angles.svg",
+        "summary.md",
+    ] {
         let m = std::fs::metadata(dir.join(f)).unwrap_or_else(|_| panic!("{f} missing"));
         assert!(m.len() > 100, "{f} is {} bytes", m.len());
     }
     let fronts = std::fs::read_to_string(dir.join("fronts.csv")).unwrap();
-    assert!(fronts.lines().any(|l| l.starts_with("surrogate,")) && fronts.lines().any(|l| l.starts_with("nsga2_full,")));
+    assert!(
+        fronts.lines().any(|l| l.starts_with("surrogate,"))
+            && fronts.lines().any(|l| l.starts_with("nsga2_full,"))
+    );
     let kin = st.chosen_kinematics(&done);
     assert_eq!(kin.len(), 4);
     assert_eq!(kin[0].0, "base");
@@ -318,7 +443,10 @@ fn bad_settings_are_refused() {
         // The default objectives need the muscles, which this base has off.
         serde_json::json!({}),
     ] {
-        assert!(OptimiseStudy::from_settings(s.clone(), base.clone(), 1).is_err(), "{s}");
+        assert!(
+            OptimiseStudy::from_settings(s.clone(), base.clone(), 1).is_err(),
+            "{s}"
+        );
     }
     let good = serde_json::json!({"objectives": ["max:mean_thrust_n", "min:work_out_j"]});
     assert!(OptimiseStudy::from_settings(good, base, 1).is_ok());
@@ -330,9 +458,11 @@ fn bad_settings_are_refused() {
 #[test]
 #[ignore]
 fn the_chapter_7_study_on_the_virtual_swimmer_timed() {
-    let input = poolside::bench::synthetic_solve_input_for(10, poolside::sim::swimmer::Technique::T1);
+    let input =
+        poolside::bench::synthetic_solve_input_for(10, poolside::sim::swimmer::Technique::T1);
     let base = Arc::new(BaseRun::solve(input).unwrap());
-    let st = OptimiseStudy::from_settings(serde_json::json!({"nsga2_evaluations": 0}), base, 1).unwrap();
+    let st =
+        OptimiseStudy::from_settings(serde_json::json!({"nsga2_evaluations": 0}), base, 1).unwrap();
     let t0 = std::time::Instant::now();
     let mut done: Vec<Evaluation> = Vec::new();
     let mut plan_s = 0.0;
@@ -344,7 +474,11 @@ fn the_chapter_7_study_on_the_virtual_swimmer_timed() {
             Plan::Finished => break,
             Plan::Evaluate(tasks) => {
                 use rayon::prelude::*;
-                let fresh: Vec<Evaluation> = tasks.par_iter().filter(|t| !done.iter().any(|e| e.index == t.index)).map(|t| st.evaluate(t)).collect();
+                let fresh: Vec<Evaluation> = tasks
+                    .par_iter()
+                    .filter(|t| !done.iter().any(|e| e.index == t.index))
+                    .map(|t| st.evaluate(t))
+                    .collect();
                 done.extend(fresh);
                 done.sort_by_key(|e| e.index);
             }
@@ -352,6 +486,10 @@ fn the_chapter_7_study_on_the_virtual_swimmer_timed() {
     }
     let dir = std::env::temp_dir().join(format!("poolside-optimise-ch7-{}", std::process::id()));
     let md = st.summarise(&done, &dir).unwrap();
-    println!("{md}\nwall {:.1} s, of which planning (Kriging + EHVI) {plan_s:.1} s; files in {}", t0.elapsed().as_secs_f64(), dir.display());
+    println!(
+        "{md}\nwall {:.1} s, of which planning (Kriging + EHVI) {plan_s:.1} s; files in {}",
+        t0.elapsed().as_secs_f64(),
+        dir.display()
+    );
     assert_eq!(done.len(), 225);
 }

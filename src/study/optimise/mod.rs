@@ -72,7 +72,10 @@ impl Default for OptimiseSettings {
         let b = BoundsSettings::default();
         Self {
             joints: vec!["hip".into(), "pelvis_thorax".into(), "pelvic_pitch".into()],
-            objectives: swimmer::default_objectives().iter().map(|o| o.spec()).collect(),
+            objectives: swimmer::default_objectives()
+                .iter()
+                .map(|o| o.spec())
+                .collect(),
             initial: s.initial,
             evaluations: s.evaluations,
             batch: s.batch,
@@ -94,10 +97,18 @@ impl Default for OptimiseSettings {
 #[derive(Debug, Clone, clap::Args)]
 pub struct OptimiseArgs {
     /// Joints whose mean and first two harmonic pairs are searched.
-    #[arg(long, value_delimiter = ',', default_value = "hip,pelvis_thorax,pelvic_pitch")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "hip,pelvis_thorax,pelvic_pitch"
+    )]
     pub joints: Vec<String>,
     /// Two objectives, each max:<figure> or min:<figure> (figures of results.json).
-    #[arg(long, value_delimiter = ',', default_value = "max:mean_thrust_n,min:mean_max_activity")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "max:mean_thrust_n,min:mean_max_activity"
+    )]
     pub objectives: Vec<String>,
     /// Points of the optimised Latin hypercube.
     #[arg(long, default_value_t = 75)]
@@ -175,16 +186,36 @@ struct Phases {
 }
 
 impl OptimiseStudy {
-    pub fn from_settings(settings: serde_json::Value, base: Arc<BaseRun>, seed: u64) -> Result<Self, StudyError> {
-        let s: OptimiseSettings = serde_json::from_value(settings).map_err(|e| StudyError::Settings(format!("optimise settings: {e}")))?;
+    pub fn from_settings(
+        settings: serde_json::Value,
+        base: Arc<BaseRun>,
+        seed: u64,
+    ) -> Result<Self, StudyError> {
+        let s: OptimiseSettings = serde_json::from_value(settings)
+            .map_err(|e| StudyError::Settings(format!("optimise settings: {e}")))?;
         let joints: Vec<Joint> = s
             .joints
             .iter()
-            .map(|n| joint_named(n).ok_or_else(|| StudyError::Settings(format!("unknown joint '{n}' (one of {})", Joint::ALL.map(|j| j.name()).join(", ")))))
+            .map(|n| {
+                joint_named(n).ok_or_else(|| {
+                    StudyError::Settings(format!(
+                        "unknown joint '{n}' (one of {})",
+                        Joint::ALL.map(|j| j.name()).join(", ")
+                    ))
+                })
+            })
             .collect::<Result<_, _>>()?;
-        let objectives: Vec<Objective> = s.objectives.iter().map(|o| Objective::parse(o)).collect::<Result<_, _>>().map_err(StudyError::Settings)?;
+        let objectives: Vec<Objective> = s
+            .objectives
+            .iter()
+            .map(|o| Objective::parse(o))
+            .collect::<Result<_, _>>()
+            .map_err(StudyError::Settings)?;
         if objectives.len() != 2 {
-            return Err(StudyError::Settings(format!("two objectives are needed (the expected hypervolume improvement is two-dimensional), got {}", objectives.len())));
+            return Err(StudyError::Settings(format!(
+                "two objectives are needed (the expected hypervolume improvement is two-dimensional), got {}",
+                objectives.len()
+            )));
         }
         let (base_figures, _) = base.figures();
         for o in &objectives {
@@ -197,20 +228,29 @@ impl OptimiseStudy {
             }
         }
         if s.initial < 3 || s.evaluations < s.initial {
-            return Err(StudyError::Settings(format!("need 3 ≤ initial ({}) ≤ evaluations ({})", s.initial, s.evaluations)));
+            return Err(StudyError::Settings(format!(
+                "need 3 ≤ initial ({}) ≤ evaluations ({})",
+                s.initial, s.evaluations
+            )));
         }
         if s.nsga2_evaluations > 0 && s.nsga2_population < 4 {
-            return Err(StudyError::Settings("the NSGA-II population must be at least 4".into()));
+            return Err(StudyError::Settings(
+                "the NSGA-II population must be at least 4".into(),
+            ));
         }
-        if !(s.mean_half_range_deg >= 0.0 && s.spread_factor >= 0.0 && s.min_half_width_deg >= 0.0) {
-            return Err(StudyError::Settings("bounds settings must be non-negative".into()));
+        if !(s.mean_half_range_deg >= 0.0 && s.spread_factor >= 0.0 && s.min_half_width_deg >= 0.0)
+        {
+            return Err(StudyError::Settings(
+                "bounds settings must be non-negative".into(),
+            ));
         }
         let bounds = BoundsSettings {
             mean_half_range_deg: s.mean_half_range_deg,
             spread_factor: s.spread_factor,
             min_half_width_deg: s.min_half_width_deg,
         };
-        let params = FourierParams::from_base(&base.output, &joints, s.form, &bounds).map_err(|e| StudyError::Settings(e.to_string()))?;
+        let params = FourierParams::from_base(&base.output, &joints, s.form, &bounds)
+            .map_err(|e| StudyError::Settings(e.to_string()))?;
         let surrogate = Surrogate::new(SurrogateSettings {
             initial: s.initial,
             evaluations: s.evaluations,
@@ -219,7 +259,11 @@ impl OptimiseStudy {
             local_rounds: s.local_rounds,
             retune_every: s.retune_every.max(1),
             // egobox draws one extra start from entropy: 1 is refused.
-            likelihood_starts: if s.likelihood_starts == 1 { 2 } else { s.likelihood_starts },
+            likelihood_starts: if s.likelihood_starts == 1 {
+                2
+            } else {
+                s.likelihood_starts
+            },
         });
         let nsga2 = Nsga2Settings {
             population: s.nsga2_population + s.nsga2_population % 2,
@@ -229,7 +273,11 @@ impl OptimiseStudy {
         Ok(Self {
             settings: s,
             seed,
-            problem: SwimmerProblem { base, params, objectives },
+            problem: SwimmerProblem {
+                base,
+                params,
+                objectives,
+            },
             surrogate,
             nsga2,
         })
@@ -254,11 +302,18 @@ impl OptimiseStudy {
 
     /// The history (points, minimised objectives) of evaluations
     /// `range` (all of them finished).
-    fn history(&self, by_index: &BTreeMap<usize, &Evaluation>, range: std::ops::Range<usize>) -> History {
+    fn history(
+        &self,
+        by_index: &BTreeMap<usize, &Evaluation>,
+        range: std::ops::Range<usize>,
+    ) -> History {
         let mut h = History::default();
         for i in range {
             if let Some(e) = by_index.get(&i) {
-                let x = self.problem.point_of(&e.inputs).unwrap_or_else(|| vec![0.5; self.problem.params.dim()]);
+                let x = self
+                    .problem
+                    .point_of(&e.inputs)
+                    .unwrap_or_else(|| vec![0.5; self.problem.params.dim()]);
                 h.push(x, self.problem.objectives_of(e));
             }
         }
@@ -269,7 +324,10 @@ impl OptimiseStudy {
     fn histories(&self, done: &[Evaluation]) -> (History, History) {
         let by: BTreeMap<usize, &Evaluation> = done.iter().map(|e| (e.index, e)).collect();
         let p = self.phases();
-        (self.history(&by, 0..p.surrogate_end), self.history(&by, p.surrogate_end..p.nsga2_end))
+        (
+            self.history(&by, 0..p.surrogate_end),
+            self.history(&by, p.surrogate_end..p.nsga2_end),
+        )
     }
 
     /// The joint angles of the base and of the chosen points of the
@@ -305,7 +363,12 @@ impl Study for OptimiseStudy {
         let d = self.problem.params.dim();
         if !complete(0..p.initial) {
             let xs = initial_design(p.initial, d, self.seed);
-            return Plan::Evaluate(xs.iter().enumerate().map(|(i, x)| self.task(i, "lhs", x)).collect());
+            return Plan::Evaluate(
+                xs.iter()
+                    .enumerate()
+                    .map(|(i, x)| self.task(i, "lhs", x))
+                    .collect(),
+            );
         }
         let q = self.surrogate.settings.batch;
         let mut b = p.initial;
@@ -314,7 +377,12 @@ impl Study for OptimiseStudy {
             if !complete(b..e) {
                 let h = self.history(&by, 0..b);
                 let xs = self.surrogate.infill(d, self.seed, &h, e - b);
-                return Plan::Evaluate(xs.iter().enumerate().map(|(k, x)| self.task(b + k, "infill", x)).collect());
+                return Plan::Evaluate(
+                    xs.iter()
+                        .enumerate()
+                        .map(|(k, x)| self.task(b + k, "infill", x))
+                        .collect(),
+                );
             }
             b = e;
         }
@@ -326,7 +394,12 @@ impl Study for OptimiseStudy {
                 let h = self.history(&by, p.surrogate_end..b);
                 // Its own stream of the study's seed.
                 let xs = nsga2::next_generation(&self.nsga2, d, 2, self.seed ^ 0x4E53_4741, &h);
-                return Plan::Evaluate(xs.iter().enumerate().map(|(k, x)| self.task(b + k, "nsga2", x)).collect());
+                return Plan::Evaluate(
+                    xs.iter()
+                        .enumerate()
+                        .map(|(k, x)| self.task(b + k, "nsga2", x))
+                        .collect(),
+                );
             }
             b = e;
         }

@@ -92,7 +92,11 @@ fn sbx(rng: &mut Rng, p1: &[f64], p2: &[f64], eta: f64, prob: f64) -> (Vec<f64>,
         if !rng.chance(0.5) || (p1[i] - p2[i]).abs() < 1e-14 {
             continue;
         }
-        let (y1, y2) = if p1[i] < p2[i] { (p1[i], p2[i]) } else { (p2[i], p1[i]) };
+        let (y1, y2) = if p1[i] < p2[i] {
+            (p1[i], p2[i])
+        } else {
+            (p2[i], p1[i])
+        };
         let (lo, hi) = (0.0, 1.0);
         let u = rng.uniform();
         let child = |beta: f64| {
@@ -144,7 +148,13 @@ fn mutate(rng: &mut Rng, x: &mut [f64], eta: f64, prob: f64) {
 /// The points of generation `k` given the evaluations of generations
 /// `0..k` in order (`history.len()` = k × population, the last generation
 /// possibly cut short by the budget). Generation 0 is uniform random.
-pub fn next_generation(s: &Nsga2Settings, d: usize, m: usize, seed: u64, history: &History) -> Vec<Vec<f64>> {
+pub fn next_generation(
+    s: &Nsga2Settings,
+    d: usize,
+    m: usize,
+    seed: u64,
+    history: &History,
+) -> Vec<Vec<f64>> {
     let n = s.population.max(2);
     let k = history.len().div_ceil(n);
     let remaining = s.evaluations.saturating_sub(history.len());
@@ -159,7 +169,8 @@ pub fn next_generation(s: &Nsga2Settings, d: usize, m: usize, seed: u64, history
     let fs: Vec<Vec<f64>> = history.f.iter().map(|f| ranked_f(f, m)).collect();
     // Replay the survivor selections: P0 = generation 0, P_{j} = best n of
     // P_{j−1} ∪ generation j.
-    let mut pop: Vec<(usize, usize, f64)> = select(&fs, &(0..n.min(fs.len())).collect::<Vec<_>>(), n);
+    let mut pop: Vec<(usize, usize, f64)> =
+        select(&fs, &(0..n.min(fs.len())).collect::<Vec<_>>(), n);
     for j in 1..k {
         let lo = j * n;
         let hi = ((j + 1) * n).min(fs.len());
@@ -200,7 +211,8 @@ pub fn run(problem: &dyn Problem, s: &Nsga2Settings, seed: u64) -> History {
         if generation.is_empty() {
             break;
         }
-        let fs: Vec<Option<Vec<f64>>> = generation.par_iter().map(|x| problem.evaluate(x)).collect();
+        let fs: Vec<Option<Vec<f64>>> =
+            generation.par_iter().map(|x| problem.evaluate(x)).collect();
         for (x, f) in generation.into_iter().zip(fs) {
             h.push(x, f);
         }

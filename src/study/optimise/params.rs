@@ -121,7 +121,12 @@ fn fit(t_s: &[f64], v: &[f64], w: f64, t0: f64) -> Option<[f64; PER_JOINT]> {
 impl FourierParams {
     /// From the base's solve: its kick frequency, whole kicks and filtered
     /// angles.
-    pub fn from_base(out: &SolveOutput, joints: &[Joint], form: AngleForm, b: &BoundsSettings) -> Result<Self, ParamsError> {
+    pub fn from_base(
+        out: &SolveOutput,
+        joints: &[Joint],
+        form: AngleForm,
+        b: &BoundsSettings,
+    ) -> Result<Self, ParamsError> {
         if joints.is_empty() {
             return Err(ParamsError::NoJoints);
         }
@@ -142,7 +147,10 @@ impl FourierParams {
         // Per-cycle fits (a cycle needs more frames than coefficients).
         let mut cycles = Vec::new();
         for k in &out.kicks {
-            let (a, z) = (k.kick.start_frame, (k.kick.end_frame + 1).min(angles.t_s.len()));
+            let (a, z) = (
+                k.kick.start_frame,
+                (k.kick.end_frame + 1).min(angles.t_s.len()),
+            );
             if z <= a + PER_JOINT {
                 continue;
             }
@@ -165,7 +173,10 @@ impl FourierParams {
         for (ji, c0) in base.iter().enumerate() {
             for t in 0..PER_JOINT {
                 let (lo, hi) = if t == 0 {
-                    (c0[0] - b.mean_half_range_deg * deg, c0[0] + b.mean_half_range_deg * deg)
+                    (
+                        c0[0] - b.mean_half_range_deg * deg,
+                        c0[0] + b.mean_half_range_deg * deg,
+                    )
                 } else if cycles.is_empty() {
                     (c0[t], c0[t])
                 } else {
@@ -173,7 +184,10 @@ impl FourierParams {
                     let mean = v.iter().sum::<f64>() / v.len() as f64;
                     let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                     let min = v.iter().copied().fold(f64::INFINITY, f64::min);
-                    (mean - b.spread_factor * (mean - min), mean + b.spread_factor * (max - mean))
+                    (
+                        mean - b.spread_factor * (mean - min),
+                        mean + b.spread_factor * (max - mean),
+                    )
                 };
                 lower[ji][t] = lo.min(c0[t] - min_w);
                 upper[ji][t] = hi.max(c0[t] + min_w);
@@ -210,7 +224,11 @@ impl FourierParams {
             .map(|j| {
                 let mut c = [0.0; PER_JOINT];
                 for t in 0..PER_JOINT {
-                    let u = x.get(j * PER_JOINT + t).copied().unwrap_or(0.5).clamp(0.0, 1.0);
+                    let u = x
+                        .get(j * PER_JOINT + t)
+                        .copied()
+                        .unwrap_or(0.5)
+                        .clamp(0.0, 1.0);
                     c[t] = self.lower[j][t] + u * (self.upper[j][t] - self.lower[j][t]);
                 }
                 c
@@ -225,7 +243,11 @@ impl FourierParams {
         for (j, cj) in c.iter().enumerate() {
             for t in 0..PER_JOINT {
                 let span = self.upper[j][t] - self.lower[j][t];
-                x.push(if span > 0.0 { (cj[t] - self.lower[j][t]) / span } else { 0.5 });
+                x.push(if span > 0.0 {
+                    (cj[t] - self.lower[j][t]) / span
+                } else {
+                    0.5
+                });
             }
         }
         x

@@ -105,15 +105,17 @@ pub fn normal_cdf(z: f64) -> f64 {
 fn erfc(x: f64) -> f64 {
     let z = x.abs();
     let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t * (-z * z - 1.265_512_23
-        + t * (1.000_023_68
-            + t * (0.374_091_96
-                + t * (0.096_784_18
-                    + t * (-0.186_288_06
-                        + t * (0.278_868_07
-                            + t * (-1.135_203_98
-                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-        .exp();
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
     if x >= 0.0 { r } else { 2.0 - r }
 }
 
@@ -138,7 +140,10 @@ pub fn ehvi_2d(mu: [f64; 2], sigma: [f64; 2], stairs: &[[f64; 2]], r: [f64; 2]) 
     let mut total = 0.0;
     let mut prev = [f64::NEG_INFINITY, r[1]];
     let mut psi1_prev = 0.0;
-    for p in stairs.iter().chain(std::iter::once(&[r[0], f64::NEG_INFINITY])) {
+    for p in stairs
+        .iter()
+        .chain(std::iter::once(&[r[0], f64::NEG_INFINITY]))
+    {
         let psi1 = psi(p[0], mu[0], sigma[0]);
         total += (psi1 - psi1_prev) * psi(prev[1], mu[1], sigma[1]);
         psi1_prev = psi1;
@@ -248,7 +253,14 @@ impl Surrogate {
 
     /// Hyperparameters for objective `k` tuned on the first `n` evaluations
     /// (`x`, scaled `y`), memoised.
-    fn theta_for(&self, h: &History, n: usize, k: usize, x: &Array2<f64>, y: &Array1<f64>) -> Option<Array1<f64>> {
+    fn theta_for(
+        &self,
+        h: &History,
+        n: usize,
+        k: usize,
+        x: &Array2<f64>,
+        y: &Array1<f64>,
+    ) -> Option<Array1<f64>> {
         let key = (n, k, fingerprint(h, n));
         if let Some(t) = self.tuned.lock().ok().and_then(|c| c.get(&key).cloned()) {
             return Some(t);
@@ -299,9 +311,16 @@ impl Surrogate {
         for k in 0..m {
             // Raw values: the tuning must depend on its prefix only (egobox
             // standardises y itself, so the scale does not matter to it).
-            let yt = Array1::from_iter(tune_succ.iter().map(|&i| h.f[i].as_ref().map_or(f64::NAN, |f| f[k])));
+            let yt = Array1::from_iter(
+                tune_succ
+                    .iter()
+                    .map(|&i| h.f[i].as_ref().map_or(f64::NAN, |f| f[k])),
+            );
             let t = self.theta_for(h, n_tune, k, &xa_t, &yt)?;
-            let ys = Array1::from_iter(succ.iter().map(|&i| scale(k, h.f[i].as_ref().map_or(f64::NAN, |f| f[k]))));
+            let ys = Array1::from_iter(
+                succ.iter()
+                    .map(|&i| scale(k, h.f[i].as_ref().map_or(f64::NAN, |f| f[k]))),
+            );
             gps.push(fit(&xa_s, &ys, Some(&t), 0)?);
             theta.push(t);
         }
@@ -319,7 +338,10 @@ impl Surrogate {
             starts: self.settings.likelihood_starts,
         };
         // Failures: imputed by the models of the successes (thesis §7.3).
-        let failed: Vec<Vec<f64>> = (0..n).filter(|&i| h.f[i].is_none()).map(|i| h.x[i].clone()).collect();
+        let failed: Vec<Vec<f64>> = (0..n)
+            .filter(|&i| h.f[i].is_none())
+            .map(|i| h.x[i].clone())
+            .collect();
         if !failed.is_empty() {
             let pred = models.predict(&to_array(&failed));
             for (x, (mu, _)) in failed.into_iter().zip(pred) {
@@ -344,18 +366,27 @@ impl Surrogate {
         let mut rng = Rng::new(seed).fork(0x1F11 + n as u64);
         let Some(mut models) = self.models(h, n) else {
             // Too few successes for a model: random points (data all the same).
-            return (0..q).map(|_| (0..d).map(|_| rng.uniform()).collect()).collect();
+            return (0..q)
+                .map(|_| (0..d).map(|_| rng.uniform()).collect())
+                .collect();
         };
         let m = models.gps.len();
         // The front of the successes, scaled.
         let mut front: Vec<[f64; 2]> = {
-            let ys: Vec<Vec<f64>> = models.y[..(0..n).filter(|&i| h.f[i].is_some()).count()].to_vec();
-            non_dominated(&ys).into_iter().map(|i| [ys[i][0], ys[i].get(1).copied().unwrap_or(0.0)]).collect()
+            let ys: Vec<Vec<f64>> =
+                models.y[..(0..n).filter(|&i| h.f[i].is_some()).count()].to_vec();
+            non_dominated(&ys)
+                .into_iter()
+                .map(|i| [ys[i][0], ys[i].get(1).copied().unwrap_or(0.0)])
+                .collect()
         };
         let front_x: Vec<Vec<f64>> = {
             let ns = (0..n).filter(|&i| h.f[i].is_some()).count();
             let ys = &models.y[..ns];
-            non_dominated(ys).into_iter().map(|i| models.x[i].clone()).collect()
+            non_dominated(ys)
+                .into_iter()
+                .map(|i| models.x[i].clone())
+                .collect()
         };
         let r = [1.1, 1.1];
         let mut picks: Vec<Vec<f64>> = Vec::with_capacity(q);
@@ -368,7 +399,13 @@ impl Surrogate {
                     .map(|((mu, sd), x)| {
                         // A point on top of a known one has no variance
                         // and would make the next fit singular.
-                        let near = models.x.iter().any(|k| k.iter().zip(x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) < 1e-6);
+                        let near = models.x.iter().any(|k| {
+                            k.iter()
+                                .zip(x)
+                                .map(|(a, b)| (a - b).abs())
+                                .fold(0.0, f64::max)
+                                < 1e-6
+                        });
                         if near || m < 2 {
                             0.0
                         } else {
@@ -383,7 +420,11 @@ impl Surrogate {
                 .collect();
             for fx in &front_x {
                 for _ in 0..10 {
-                    cand.push(fx.iter().map(|&v| (v + 0.05 * rng.normal()).clamp(0.0, 1.0)).collect());
+                    cand.push(
+                        fx.iter()
+                            .map(|&v| (v + 0.05 * rng.normal()).clamp(0.0, 1.0))
+                            .collect(),
+                    );
                 }
             }
             let scores: Vec<f64> = cand
@@ -393,13 +434,21 @@ impl Surrogate {
             let mut order: Vec<usize> = (0..cand.len()).collect();
             order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
             // Local refinement of the best three: shrinking Gaussian steps.
-            let mut best: Vec<(Vec<f64>, f64)> = order.iter().take(3).map(|&i| (cand[i].clone(), scores[i])).collect();
+            let mut best: Vec<(Vec<f64>, f64)> = order
+                .iter()
+                .take(3)
+                .map(|&i| (cand[i].clone(), scores[i]))
+                .collect();
             let mut step = 0.05;
             for _ in 0..self.settings.local_rounds {
                 let mut trial: Vec<Vec<f64>> = Vec::new();
                 for (x, _) in &best {
                     for _ in 0..8 {
-                        trial.push(x.iter().map(|&v| (v + step * rng.normal()).clamp(0.0, 1.0)).collect());
+                        trial.push(
+                            x.iter()
+                                .map(|&v| (v + step * rng.normal()).clamp(0.0, 1.0))
+                                .collect(),
+                        );
                     }
                 }
                 let s = score(&models, &trial);
@@ -426,7 +475,13 @@ impl Surrogate {
                 // candidate (exploration), else a random point.
                 let pred = models.predict(&to_array(&cand));
                 let i = (0..cand.len())
-                    .max_by(|&a, &b| pred[a].1.iter().sum::<f64>().total_cmp(&pred[b].1.iter().sum::<f64>()))
+                    .max_by(|&a, &b| {
+                        pred[a]
+                            .1
+                            .iter()
+                            .sum::<f64>()
+                            .total_cmp(&pred[b].1.iter().sum::<f64>())
+                    })
                     .unwrap_or(0);
                 cand[i].clone()
             };
@@ -454,7 +509,11 @@ impl Surrogate {
                 h.push(x, f.filter(|v| v.iter().all(|y| y.is_finite())));
             }
             let q = s.batch.max(1).min(s.evaluations.saturating_sub(h.len()));
-            todo = if q == 0 { Vec::new() } else { self.infill(d, seed, &h, q) };
+            todo = if q == 0 {
+                Vec::new()
+            } else {
+                self.infill(d, seed, &h, q)
+            };
         }
         h
     }

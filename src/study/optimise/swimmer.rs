@@ -42,7 +42,11 @@ impl Objective {
     }
 
     pub fn spec(&self) -> String {
-        format!("{}:{}", if self.maximise { "max" } else { "min" }, self.figure)
+        format!(
+            "{}:{}",
+            if self.maximise { "max" } else { "min" },
+            self.figure
+        )
     }
 
     /// The minimised value of an evaluation, if it succeeded and has the
