@@ -486,7 +486,7 @@ impl Surrogate {
                 cand[i].clone()
             };
             if q > 1 {
-                let pred = models.predict(&to_array(&[x.clone()]));
+                let pred = models.predict(&to_array(std::slice::from_ref(&x)));
                 let mu = &pred[0].0;
                 front.push([mu[0], mu.get(1).copied().unwrap_or(0.0)]);
                 models.believe(&x);
