@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 pub mod fourier;
+pub mod optimise;
 pub mod tuning;
 
 /// A solve's result figures by name: every numeric top-level field of
