@@ -16,6 +16,7 @@ use crate::model::kinematics::{JointSeries, rebuild_points};
 use crate::run::results::Results;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+pub mod montecarlo;
 
 /// A solve's result figures by name: every numeric top-level field of
 /// `results.json` (`mean_thrust_n`, `work_out_j`, `muscle_work_j`,
