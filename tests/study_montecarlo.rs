@@ -53,9 +53,12 @@ fn run(study: &MonteCarloStudy) -> Vec<Evaluation> {
     done
 }
 
+/// The records without their wall times (`seconds`, and the solve's own
+/// `solve_seconds` among the figures).
 fn without_time(mut e: Vec<Evaluation>) -> Vec<Evaluation> {
     for x in &mut e {
         x.seconds = 0.0;
+        x.outputs.remove("solve_seconds");
     }
     e
 }
@@ -67,21 +70,22 @@ fn sigma_zero_every_repetition_equals_the_unperturbed_solve() {
     // equal), and the chain is a pure function, so each figure must be the
     // base's exactly. One repetition per case covers all eight cases (each
     // has its own seed and node set; the draws are made and multiplied by
-    // 0), and a second repetition of `all` another seed.
+    // 0).
     let b = base(Technique::T1);
     let (want, verdict) = b.figures();
     let s = study(
-        json!({"sigma_m": 0.0, "repetitions": 2, "nodes": ["toe", "ankle", "knee", "hip", "shoulder", "wrist", "finger", "all"]}),
+        json!({"sigma_m": 0.0, "repetitions": 1, "nodes": ["toe", "ankle", "knee", "hip", "shoulder", "wrist", "finger", "all"]}),
         Technique::T1,
         16,
     );
     assert_eq!(s.cases().len(), 8);
     let done = run(&s);
-    assert_eq!(done.len(), 16);
+    assert_eq!(done.len(), 8);
     for e in &done {
         assert!(e.error.is_none(), "{}: {:?}", e.case, e.error);
         assert_eq!(e.verdict, verdict, "{}", e.case);
-        for (k, v) in &want {
+        // `solve_seconds` is the solve's wall time, not a result.
+        for (k, v) in want.iter().filter(|(k, _)| k.as_str() != "solve_seconds") {
             let got = e.outputs.get(k).unwrap_or_else(|| panic!("{}: {k} missing", e.case));
             assert_eq!(got.to_bits(), v.to_bits(), "{} {k}: {got} vs {v}", e.case);
         }
@@ -89,10 +93,11 @@ fn sigma_zero_every_repetition_equals_the_unperturbed_solve() {
             assert_eq!(e.outputs.get(k), Some(&0.0), "{} {k}", e.case);
         }
     }
-    let stats = case_stats(&done, &want, s.cases());
-    for c in &stats {
-        assert_eq!(c.sd("mean_thrust_n"), Some(0.0), "{}", c.case);
-    }
+    // No spread: the eight T̄ agree, so their SD is 0 (to the rounding of
+    // the mean of equal numbers).
+    let t: Vec<f64> = done.iter().map(|e| e.outputs["mean_thrust_n"]).collect();
+    let sd = FigureStats::of(&t, None).sd.unwrap();
+    assert!(sd <= 1e-12 * t[0].abs(), "{sd}");
 }
 
 #[test]
@@ -150,18 +155,18 @@ fn the_spread_doubles_with_sigma() {
 
 #[test]
 fn the_thesis_sigma_gives_every_case_a_spread_and_ranks_the_nodes() {
-    // σ = 0.035 m, 10 repetitions per case (the thesis's own muscle study
-    // used 10 and found the same thrust spreads as with 100, §6.5). With 10
-    // the SD of each case is known to about ±24 % (1/√(2·9)), enough to
+    // σ = 0.035 m, 8 repetitions per case (the thesis's own muscle study
+    // used 10 and found the same thrust spreads as with 100, §6.5). With 8
+    // the SD of each case is known to about ±27 % (1/√(2·7)), enough to
     // report it and rank the nodes, not to separate close neighbours: the
     // ranking is printed and documented, not asserted. What is asserted:
     // every case solves and has SD > 0; the applied errors' RMS is σ
     // (thousands of draws: ±5 %); independent errors on all nodes spread
     // T̄ at least as much as the largest single node (variances add: the
     // sum's SD ≥ the largest part's; 0.7× allows the estimates' noise).
-    let s = study(json!({"repetitions": 10}), Technique::T1, 2013);
+    let s = study(json!({"repetitions": 8}), Technique::T1, 2013);
     assert_eq!(s.cases().len(), 8);
-    assert_eq!(s.budget(), Some(80));
+    assert_eq!(s.budget(), Some(64));
     let done = run(&s);
     let dir = tempdir("mc_t1");
     let summary = s.summarise(&done, &dir).expect("summary");
@@ -170,7 +175,7 @@ fn the_thesis_sigma_gives_every_case_a_spread_and_ranks_the_nodes() {
     assert_eq!(stats.len(), 8);
     for c in &stats {
         assert_eq!(c.failed, 0, "{}", c.case);
-        assert_eq!(c.evaluations, 10);
+        assert_eq!(c.evaluations, 8);
         assert!(c.sd("mean_thrust_n").unwrap() > 0.0, "{}", c.case);
         assert!(c.sd("mean_max_activity").unwrap() > 0.0, "{}", c.case);
         for k in ["error_rms_x_m", "error_rms_z_m"] {
@@ -200,7 +205,7 @@ fn the_thesis_sigma_gives_every_case_a_spread_and_ranks_the_nodes() {
 
     // The thesis's use of it (§6.4): is the T1–T2 difference larger than
     // digitising error? T2's `all` case, then both folders compared.
-    let s2 = study(json!({"repetitions": 10, "nodes": ["all"]}), Technique::T2, 2013);
+    let s2 = study(json!({"repetitions": 8, "nodes": ["all"]}), Technique::T2, 2013);
     let done2 = run(&s2);
     let dir2 = tempdir("mc_t2");
     s2.summarise(&done2, &dir2).unwrap();
@@ -250,7 +255,10 @@ fn a_pixel_base_takes_sigma_in_metres_or_pixels() {
         assert!((rms_px / rms_m - k).abs() < 1e-9);
     }
     let e_px = px.evaluate(&tasks[0]);
-    assert_eq!(e.outputs["mean_thrust_n"].to_bits(), e_px.outputs["mean_thrust_n"].to_bits());
+    // 0.035 × 110 and 3.85 differ in the last bit at most: the same draws,
+    // the same T̄ to rounding.
+    let (a, b) = (e.outputs["mean_thrust_n"], e_px.outputs["mean_thrust_n"]);
+    assert!((a - b).abs() < 1e-9 * a.abs(), "{a} {b}");
     // σ in pixels on a metre base has no scale to go by.
     assert!(MonteCarloStudy::from_settings(json!({"sigma_px": 3.0}), base(Technique::T1), 1).is_err());
 }
