@@ -5,7 +5,7 @@
 //!
 //! The base is 4 kicks of technique T1, as the thesis's ch. 6 recording
 //! (four kick cycles); with muscles every solve takes ~0.3–0.6 s in the
-//! test profile, so the repetitions here are 1–10 per case, not 100. What
+//! test profile, so the repetitions here are 1–8 per case, not 100. What
 //! each test asserts is stated with why that N suffices.
 
 use poolside::bench::synthetic_solve_input_for;
@@ -86,10 +86,18 @@ fn sigma_zero_every_repetition_equals_the_unperturbed_solve() {
         assert_eq!(e.verdict, verdict, "{}", e.case);
         // `solve_seconds` is the solve's wall time, not a result.
         for (k, v) in want.iter().filter(|(k, _)| k.as_str() != "solve_seconds") {
-            let got = e.outputs.get(k).unwrap_or_else(|| panic!("{}: {k} missing", e.case));
+            let got = e
+                .outputs
+                .get(k)
+                .unwrap_or_else(|| panic!("{}: {k} missing", e.case));
             assert_eq!(got.to_bits(), v.to_bits(), "{} {k}: {got} vs {v}", e.case);
         }
-        for k in ["error_rms_x_m", "error_rms_z_m", "thrust_rms_dev_n", "max_activity_rms_dev"] {
+        for k in [
+            "error_rms_x_m",
+            "error_rms_z_m",
+            "thrust_rms_dev_n",
+            "max_activity_rms_dev",
+        ] {
             assert_eq!(e.outputs.get(k), Some(&0.0), "{} {k}", e.case);
         }
     }
@@ -109,14 +117,20 @@ fn the_same_seed_reproduces_in_any_order_and_another_seed_does_not() {
     let settings = json!({"repetitions": 3, "nodes": ["hip"]});
     let a = study(settings.clone(), Technique::T1, 7);
     let first = without_time(run(&a));
-    let Plan::Evaluate(tasks) = a.plan(&[]) else { panic!() };
+    let Plan::Evaluate(tasks) = a.plan(&[]) else {
+        panic!()
+    };
     let mut reversed: Vec<Evaluation> = tasks.iter().rev().map(|t| a.evaluate(t)).collect();
     reversed.sort_by_key(|e| e.index);
     assert_eq!(first, without_time(reversed));
     let other = without_time(run(&study(settings, Technique::T1, 8)));
     for (x, y) in first.iter().zip(&other) {
         assert_ne!(x.seed, y.seed);
-        assert_ne!(x.outputs["mean_thrust_n"], y.outputs["mean_thrust_n"], "{}", x.index);
+        assert_ne!(
+            x.outputs["mean_thrust_n"], y.outputs["mean_thrust_n"],
+            "{}",
+            x.index
+        );
     }
 }
 
@@ -131,7 +145,11 @@ fn the_spread_doubles_with_sigma() {
     // ratio with common random numbers; tolerance ±20 % for T̄ and ±30 %
     // for the activity (an optimisation's output, less linear).
     let sd = |sigma: f64| {
-        let s = study(json!({"sigma_m": sigma, "repetitions": 8, "nodes": ["all"]}), Technique::T1, 3);
+        let s = study(
+            json!({"sigma_m": sigma, "repetitions": 8, "nodes": ["all"]}),
+            Technique::T1,
+            3,
+        );
         let done = run(&s);
         let stats = case_stats(&done, s.base_figures(), s.cases());
         (
@@ -198,14 +216,22 @@ fn the_thesis_sigma_gives_every_case_a_spread_and_ranks_the_nodes() {
     assert!(csv.lines().next().unwrap().contains("mean_thrust_n_sd"));
     let png = std::fs::read(dir.join("montecarlo_sd.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-    assert!(std::fs::read_to_string(dir.join("montecarlo_sd.svg")).unwrap().contains("<svg"));
+    assert!(
+        std::fs::read_to_string(dir.join("montecarlo_sd.svg"))
+            .unwrap()
+            .contains("<svg")
+    );
     for n in NODES {
         assert!(summary.contains(n.name()), "{}", n.name());
     }
 
     // The thesis's use of it (§6.4): is the T1–T2 difference larger than
     // digitising error? T2's `all` case, then both folders compared.
-    let s2 = study(json!({"repetitions": 8, "nodes": ["all"]}), Technique::T2, 2013);
+    let s2 = study(
+        json!({"repetitions": 8, "nodes": ["all"]}),
+        Technique::T2,
+        2013,
+    );
     let done2 = run(&s2);
     let dir2 = tempdir("mc_t2");
     s2.summarise(&done2, &dir2).unwrap();
@@ -214,13 +240,17 @@ fn the_thesis_sigma_gives_every_case_a_spread_and_ranks_the_nodes() {
     let st2 = case_stats(&done2, s2.base_figures(), s2.cases());
     let c = compare_runs(all, &st2[0]);
     println!("T1 vs T2: {}", c.verdict);
-    println!("  (Welch on the Monte Carlo means: t = {:.2}, df = {:.1}, p = {:.3})", c.welch_t, c.welch_df, c.welch_p);
+    println!(
+        "  (Welch on the Monte Carlo means: t = {:.2}, df = {:.1}, p = {:.3})",
+        c.welch_t, c.welch_df, c.welch_p
+    );
     let from_dirs = compare_study_dirs(&dir, &dir2, "all").unwrap();
     assert_eq!(from_dirs[0], c, "the folders give the in-memory comparison");
     assert_eq!(from_dirs.len(), montecarlo::SUMMARISED.len());
     // The statistic is the difference of the unperturbed solves over the
     // digitising noise of a difference.
-    let d = base(Technique::T1).figures().0["mean_thrust_n"] - base(Technique::T2).figures().0["mean_thrust_n"];
+    let d = base(Technique::T1).figures().0["mean_thrust_n"]
+        - base(Technique::T2).figures().0["mean_thrust_n"];
     assert!((c.difference - d).abs() < 1e-12);
     assert!((c.t - d / (c.sd_a.powi(2) + c.sd_b.powi(2)).sqrt()).abs() < 1e-9);
 }
@@ -241,10 +271,22 @@ fn a_pixel_base_takes_sigma_in_metres_or_pixels() {
     }
     input.kinematics.units = Units::Pixels { px_per_m: Some(k) };
     let b = Arc::new(BaseRun::solve(input).unwrap());
-    let m = MonteCarloStudy::from_settings(json!({"sigma_m": 0.035, "repetitions": 1, "nodes": ["knee"]}), b.clone(), 5).unwrap();
-    let px = MonteCarloStudy::from_settings(json!({"sigma_px": 3.85, "repetitions": 1, "nodes": ["knee"]}), b.clone(), 5).unwrap();
+    let m = MonteCarloStudy::from_settings(
+        json!({"sigma_m": 0.035, "repetitions": 1, "nodes": ["knee"]}),
+        b.clone(),
+        5,
+    )
+    .unwrap();
+    let px = MonteCarloStudy::from_settings(
+        json!({"sigma_px": 3.85, "repetitions": 1, "nodes": ["knee"]}),
+        b.clone(),
+        5,
+    )
+    .unwrap();
     assert!((px.sigma_m() - 0.035).abs() < 1e-12);
-    let Plan::Evaluate(tasks) = m.plan(&[]) else { panic!() };
+    let Plan::Evaluate(tasks) = m.plan(&[]) else {
+        panic!()
+    };
     assert!((tasks[0].inputs["sigma_px"] - 3.85).abs() < 1e-12);
     let e = m.evaluate(&tasks[0]);
     assert!(e.error.is_none(), "{:?}", e.error);
@@ -260,7 +302,9 @@ fn a_pixel_base_takes_sigma_in_metres_or_pixels() {
     let (a, b) = (e.outputs["mean_thrust_n"], e_px.outputs["mean_thrust_n"]);
     assert!((a - b).abs() < 1e-9 * a.abs(), "{a} {b}");
     // σ in pixels on a metre base has no scale to go by.
-    assert!(MonteCarloStudy::from_settings(json!({"sigma_px": 3.0}), base(Technique::T1), 1).is_err());
+    assert!(
+        MonteCarloStudy::from_settings(json!({"sigma_px": 3.0}), base(Technique::T1), 1).is_err()
+    );
 }
 
 #[test]
@@ -274,7 +318,10 @@ fn bad_settings_are_refused_and_the_cli_options_make_the_default_study() {
         json!({"repetitions": 0}),
         json!({"sigmaa_m": 0.01}),
     ] {
-        assert!(MonteCarloStudy::from_settings(bad.clone(), b.clone(), 1).is_err(), "{bad}");
+        assert!(
+            MonteCarloStudy::from_settings(bad.clone(), b.clone(), 1).is_err(),
+            "{bad}"
+        );
     }
     #[derive(clap::Parser)]
     struct Cli {
@@ -290,7 +337,15 @@ fn bad_settings_are_refused_and_the_cli_options_make_the_default_study() {
     // The saved settings rebuild the same study.
     let again = MonteCarloStudy::from_settings(s.settings_json(), b.clone(), 1).unwrap();
     assert_eq!(again.plan(&[]), s.plan(&[]));
-    let cli = Cli::parse_from(["x", "--sigma-m", "0.01", "--repetitions", "12", "--nodes", "toe,hip,all"]);
+    let cli = Cli::parse_from([
+        "x",
+        "--sigma-m",
+        "0.01",
+        "--repetitions",
+        "12",
+        "--nodes",
+        "toe,hip,all",
+    ]);
     let s = MonteCarloStudy::from_settings(cli.mc.settings(), b, 1).unwrap();
     assert_eq!(s.cases(), ["toe_tip", "hip", "all"]);
     assert_eq!(s.budget(), Some(36));
@@ -317,7 +372,10 @@ fn student_t_p_values_match_the_tables() {
     // p = 1 − t/√(t² + 2); to rounding.
     for t in [0.1, 0.5, 1.0, 2.5, 7.0] {
         let cauchy = 1.0 - 2.0 / std::f64::consts::PI * f64::atan(t);
-        assert!((student_t_two_sided_p(t, 1.0) - cauchy).abs() < 1e-12, "{t}");
+        assert!(
+            (student_t_two_sided_p(t, 1.0) - cauchy).abs() < 1e-12,
+            "{t}"
+        );
         let two = 1.0 - t / (t * t + 2.0).sqrt();
         assert!((student_t_two_sided_p(t, 2.0) - two).abs() < 1e-12, "{t}");
     }
@@ -333,7 +391,8 @@ fn stats_of(values: &[f64], base: f64) -> CaseStats {
         evaluations: values.len(),
         ..Default::default()
     };
-    c.figures.insert("mean_thrust_n".into(), FigureStats::of(values, Some(base)));
+    c.figures
+        .insert("mean_thrust_n".into(), FigureStats::of(values, Some(base)));
     c
 }
 
@@ -357,10 +416,16 @@ fn the_comparison_is_a_t_test_of_the_difference_against_digitising_noise() {
     assert!((c.t - 2.228).abs() < 1e-9);
     assert!((c.p - 0.05).abs() < 5e-4, "{}", c.p);
     // Well separated (10 noise SDs): significant; within one: not.
-    let far = compare_runs(&stats_of(&sample, 100.0 + 10.0 * sd * 2f64.sqrt()), &stats_of(&shifted, 100.0));
+    let far = compare_runs(
+        &stats_of(&sample, 100.0 + 10.0 * sd * 2f64.sqrt()),
+        &stats_of(&shifted, 100.0),
+    );
     assert_eq!(far.significant, Some(true), "{}", far.verdict);
     assert!(far.p < 1e-4);
-    let near = compare_runs(&stats_of(&sample, 100.0 + 0.7 * sd), &stats_of(&shifted, 100.0));
+    let near = compare_runs(
+        &stats_of(&sample, 100.0 + 0.7 * sd),
+        &stats_of(&shifted, 100.0),
+    );
     assert_eq!(near.significant, Some(false), "{}", near.verdict);
     // Welch on the means is another question: with the same shift of 1
     // between the samples' means but 1000 repetitions it is "significant"
@@ -371,7 +436,11 @@ fn the_comparison_is_a_t_test_of_the_difference_against_digitising_noise() {
     assert!(w.welch_p < 1e-3, "Welch {}", w.welch_p);
     assert_eq!(w.significant, Some(false), "{}", w.verdict);
     // A figure missing is said, not a panic.
-    let none = compare_runs_on(&stats_of(&sample, 1.0), &stats_of(&sample, 1.0), "muscle_work_j");
+    let none = compare_runs_on(
+        &stats_of(&sample, 1.0),
+        &stats_of(&sample, 1.0),
+        "muscle_work_j",
+    );
     assert_eq!(none.significant, None);
     assert!(none.verdict.contains("cannot compare"));
 }
@@ -388,6 +457,10 @@ fn write_evaluations(dir: &std::path::Path, done: &[Evaluation]) {
     let ev = dir.join("evaluations");
     std::fs::create_dir_all(&ev).unwrap();
     for e in done {
-        std::fs::write(ev.join(format!("{:06}.json", e.index)), serde_json::to_vec(e).unwrap()).unwrap();
+        std::fs::write(
+            ev.join(format!("{:06}.json", e.index)),
+            serde_json::to_vec(e).unwrap(),
+        )
+        .unwrap();
     }
 }

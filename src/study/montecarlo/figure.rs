@@ -37,7 +37,10 @@ pub(super) fn draw_sd_bars(stats: &[CaseStats], png: &Path, svg: &Path) -> Resul
     Ok(())
 }
 
-fn draw<DB: DrawingBackend>(stats: &[CaseStats], root: &DrawingArea<DB, Shift>) -> Result<(), String>
+fn draw<DB: DrawingBackend>(
+    stats: &[CaseStats],
+    root: &DrawingArea<DB, Shift>,
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
@@ -95,7 +98,10 @@ fn panel<DB: DrawingBackend>(
         .draw()?;
     chart.draw_series(sds.iter().enumerate().map(|(i, v)| {
         let mut bar = Rectangle::new(
-            [(SegmentValue::Exact(i), 0.0), (SegmentValue::Exact(i + 1), *v)],
+            [
+                (SegmentValue::Exact(i), 0.0),
+                (SegmentValue::Exact(i + 1), *v),
+            ],
             colour.filled(),
         );
         bar.set_margin(0, 0, 12, 12);
