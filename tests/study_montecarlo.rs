@@ -84,6 +84,8 @@ fn sigma_zero_every_repetition_equals_the_unperturbed_solve() {
     for e in &done {
         assert!(e.error.is_none(), "{}: {:?}", e.case, e.error);
         assert_eq!(e.verdict, verdict, "{}", e.case);
+        // The wall time is left out of the outputs (they are reproducible).
+        assert!(!e.outputs.contains_key("solve_seconds"));
         // `solve_seconds` is the solve's wall time, not a result.
         for (k, v) in want.iter().filter(|(k, _)| k.as_str() != "solve_seconds") {
             let got = e

@@ -241,7 +241,8 @@ impl MonteCarloStudy {
                     Some(k) => (m * k, m),
                     None if pixels => {
                         return Err(StudyError::Settings(
-                            "montecarlo: the base's points are pixels and its scale is unknown".into(),
+                            "montecarlo: the base's points are pixels and its scale is unknown"
+                                .into(),
                         ));
                     }
                     None => (m, m),
@@ -331,7 +332,12 @@ impl MonteCarloStudy {
 /// coordinates of `nodes` in every frame, drawn frame by frame in
 /// [`NODES`] order, x then z. Missing points (NaN) stay missing. Returns
 /// the RMS of the errors applied in x and z (0 when nothing was applied).
-pub fn perturb(points: &mut PointSeries, nodes: &[Landmark], sigma: f64, rng: &mut Rng) -> [f64; 2] {
+pub fn perturb(
+    points: &mut PointSeries,
+    nodes: &[Landmark],
+    sigma: f64,
+    rng: &mut Rng,
+) -> [f64; 2] {
     let mut sum = [0.0; 2];
     let mut count = 0usize;
     for frame in points.points.iter_mut() {
@@ -352,7 +358,10 @@ pub fn perturb(points: &mut PointSeries, nodes: &[Landmark], sigma: f64, rng: &m
     if count == 0 {
         return [0.0; 2];
     }
-    [(sum[0] / count as f64).sqrt(), (sum[1] / count as f64).sqrt()]
+    [
+        (sum[0] / count as f64).sqrt(),
+        (sum[1] / count as f64).sqrt(),
+    ]
 }
 
 /// `y(t)` linearly interpolated at `t` inside `[ts[0], ts[last]]`.
@@ -449,6 +458,9 @@ impl Study for MonteCarloStudy {
         match solve_chain(&input) {
             Ok(out) => {
                 let (mut f, verdict) = super::figures_of(&out);
+                // The solve's wall time is no result: without it the
+                // outputs are bit-for-bit the same on every machine.
+                f.remove("solve_seconds");
                 f.extend(time_step_deviations(&self.base.output, &out));
                 f.insert("error_rms_x_m".into(), rms[0]);
                 f.insert("error_rms_z_m".into(), rms[1]);
@@ -474,7 +486,11 @@ impl Study for MonteCarloStudy {
             sigma_m: self.sigma_m,
             px_per_m: self.px_per_m,
         };
-        write_file(dir, BASE_FILE, &serde_json::to_vec_pretty(&base).unwrap_or_default())?;
+        write_file(
+            dir,
+            BASE_FILE,
+            &serde_json::to_vec_pretty(&base).unwrap_or_default(),
+        )?;
         Ok(summary)
     }
 }
@@ -595,7 +611,10 @@ pub fn case_stats(done: &[Evaluation], base: &Figures, cases: &[String]) -> Vec<
             })
             .collect();
         out.push(CaseStats {
-            sigma_m: evs.iter().find_map(|e| e.inputs.get("sigma_m").copied()).unwrap_or(f64::NAN),
+            sigma_m: evs
+                .iter()
+                .find_map(|e| e.inputs.get("sigma_m").copied())
+                .unwrap_or(f64::NAN),
             case,
             evaluations: evs.len(),
             failed: evs.len() - ok.len(),
@@ -781,10 +800,15 @@ pub fn read_study_dir(dir: &Path) -> Result<(Vec<Evaluation>, BaseRecord), Study
     } else {
         let p = dir.join("evaluations.jsonl");
         let text = std::fs::read_to_string(&p).map_err(|e| io(&p, e))?;
-        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        for (i, line) in text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+        {
             done.push(
-                serde_json::from_str::<Evaluation>(line)
-                    .map_err(|e| StudyError::Store(format!("{} line {}: {e}", p.display(), i + 1)))?,
+                serde_json::from_str::<Evaluation>(line).map_err(|e| {
+                    StudyError::Store(format!("{} line {}: {e}", p.display(), i + 1))
+                })?,
             );
         }
     }
@@ -803,11 +827,17 @@ pub fn compare_study_dirs(a: &Path, b: &Path, case: &str) -> Result<Vec<Comparis
             .into_iter()
             .find(|s| s.case == case)
             .ok_or_else(|| {
-                StudyError::Store(format!("{}: no evaluations of the case '{case}'", dir.display()))
+                StudyError::Store(format!(
+                    "{}: no evaluations of the case '{case}'",
+                    dir.display()
+                ))
             })
     };
     let (sa, sb) = (one(a)?, one(b)?);
-    Ok(SUMMARISED.iter().map(|f| compare_runs_on(&sa, &sb, f)).collect())
+    Ok(SUMMARISED
+        .iter()
+        .map(|f| compare_runs_on(&sa, &sb, f))
+        .collect())
 }
 
 fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), StudyError> {
@@ -877,7 +907,10 @@ fn write_summary(
     }
     csv.push('\n');
     for c in stats {
-        csv.push_str(&format!("{},{},{},{}", c.case, c.sigma_m, c.evaluations, c.failed));
+        csv.push_str(&format!(
+            "{},{},{},{}",
+            c.case, c.sigma_m, c.evaluations, c.failed
+        ));
         for (f, s) in &cols {
             csv.push(',');
             if let Some(v) = stat_of(c.figure(f), s).filter(|v| v.is_finite()) {
@@ -897,7 +930,9 @@ fn write_summary(
         &dir.join("montecarlo_sd.png"),
         &dir.join("montecarlo_sd.svg"),
     ) {
-        Ok(()) => "![SD of T̄ and of the mean largest activity per case](montecarlo_sd.png)".to_string(),
+        Ok(()) => {
+            "![SD of T̄ and of the mean largest activity per case](montecarlo_sd.png)".to_string()
+        }
         Err(e) => format!("(the figure could not be drawn: {e})"),
     };
 
@@ -912,7 +947,11 @@ fn write_summary(
         fmt_opt(base.get("mean_max_activity").copied(), 4),
     ));
     let head: Vec<&str> = stats.iter().map(|c| c.case.as_str()).collect();
-    md.push_str(&format!("| | {} |\n|---|{}\n", head.join(" | "), "---|".repeat(head.len())));
+    md.push_str(&format!(
+        "| | {} |\n|---|{}\n",
+        head.join(" | "),
+        "---|".repeat(head.len())
+    ));
     let mut row = |label: &str, f: &dyn Fn(&CaseStats) -> String| {
         let cells: Vec<String> = stats.iter().map(f).collect();
         md.push_str(&format!("| {label} | {} |\n", cells.join(" | ")));
@@ -944,7 +983,9 @@ fn write_summary(
     ];
     row("**Mean**", &|_| String::new());
     for (f, (label, d)) in SUMMARISED.iter().zip(labels) {
-        row(label, &|c: &CaseStats| fmt_opt(stat_of(c.figure(f), "mean"), d));
+        row(label, &|c: &CaseStats| {
+            fmt_opt(stat_of(c.figure(f), "mean"), d)
+        });
     }
     row("**SD of the mean**", &|_| String::new());
     for (f, (label, d)) in SUMMARISED.iter().zip(labels) {
@@ -952,7 +993,9 @@ fn write_summary(
     }
     row("**SD as % of the base**", &|_| String::new());
     for (f, (label, _)) in SUMMARISED.iter().zip(labels) {
-        row(label, &|c: &CaseStats| fmt_opt(stat_of(c.figure(f), "sd_pct_of_base"), 2));
+        row(label, &|c: &CaseStats| {
+            fmt_opt(stat_of(c.figure(f), "sd_pct_of_base"), 2)
+        });
     }
     row("solved / failed", &|c: &CaseStats| {
         format!("{} / {}", c.evaluations - c.failed, c.failed)
