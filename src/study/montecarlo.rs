@@ -403,10 +403,10 @@ fn time_step_deviations(base: &SolveOutput, out: &SolveOutput) -> Figures {
     if let Some(v) = rms_deviation(&bl.t_s, &bl.thrust_n, &l.t_s, &l.thrust_n) {
         f.insert("thrust_rms_dev_n".into(), v);
     }
-    if let (Some(bm), Some(m)) = (&base.muscles, &out.muscles) {
-        if let Some(v) = rms_deviation(&bm.t_s, &bm.max_activity, &m.t_s, &m.max_activity) {
-            f.insert("max_activity_rms_dev".into(), v);
-        }
+    if let (Some(bm), Some(m)) = (&base.muscles, &out.muscles)
+        && let Some(v) = rms_deviation(&bm.t_s, &bm.max_activity, &m.t_s, &m.max_activity)
+    {
+        f.insert("max_activity_rms_dev".into(), v);
     }
     let (ba, a) = (&base.angles_raw, &out.angles_raw);
     for j in Joint::ALL {

@@ -83,7 +83,7 @@ fn beta_continued_fraction(a: f64, b: f64, x: f64) -> f64 {
 /// The regularised incomplete beta function I_x(a, b), a, b > 0,
 /// 0 ≤ x ≤ 1 (NaN outside).
 pub fn regularised_incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
-    if !(a > 0.0 && b > 0.0) || !(0.0..=1.0).contains(&x) {
+    if !(a > 0.0 && b > 0.0 && (0.0..=1.0).contains(&x)) {
         return f64::NAN;
     }
     if x == 0.0 || x == 1.0 {
@@ -103,7 +103,7 @@ pub fn regularised_incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
 /// P(|T| ≥ |t|) for Student's t with `df` degrees of freedom (df > 0, not
 /// necessarily whole): I_{df/(df+t²)}(df/2, 1/2).
 pub fn student_t_two_sided_p(t: f64, df: f64) -> f64 {
-    if !(df > 0.0) || t.is_nan() {
+    if df.is_nan() || df <= 0.0 || t.is_nan() {
         return f64::NAN;
     }
     if t.is_infinite() {
