@@ -16,6 +16,7 @@ use crate::model::kinematics::{JointSeries, rebuild_points};
 use crate::run::results::Results;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+pub mod montecarlo;
 
 pub mod fourier;
 pub mod optimise;
