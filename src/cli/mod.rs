@@ -14,6 +14,7 @@ mod export_clip;
 mod feedback_bench;
 mod inspect;
 mod record;
+pub mod study;
 
 pub use inspect::inspect;
 pub use record::{plan_flashes, record};
@@ -68,6 +69,9 @@ pub enum Command {
         #[arg(long)]
         uninstall: bool,
     },
+    /// Studies: many solves of one run (a settings sweep, …) into a study
+    /// folder, here on every core or as a Slurm array job.
+    Study(Box<study::StudyArgs>),
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -476,6 +480,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             which: BenchWhich::Muscles { kicks, rate },
         }) => crate::bench::muscles(kicks, rate),
         Some(Command::Solve(a)) => crate::cli_solve::run(&a),
+        Some(Command::Study(a)) => study::run(&a),
         Some(Command::ExportClip(a)) => export_clip::export_clip(&a),
         Some(Command::Bench {
             which: BenchWhich::Solve { kicks, technique },
