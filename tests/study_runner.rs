@@ -365,6 +365,11 @@ fn an_adaptive_study_shards_its_first_batch_and_merge_runs_the_rest() {
     let r = run(&Stages, &local, &opts(2)).unwrap();
     assert!(r.finished && r.evaluated == 6, "{r:?}");
     let d = tmp("stages-shards");
+    // In turn: shard 0 does its half of the first batch and stops (the
+    // rest is shard 1's); shard 1 then finds the first batch its own to
+    // finish, so it goes on to its share of the second (index 5) and stops
+    // at index 4, shard 0's. The merge does that last one.
+    let mut runs = Vec::new();
     for i in 0..2 {
         let r = run(
             &Stages,
@@ -376,19 +381,15 @@ fn an_adaptive_study_shards_its_first_batch_and_merge_runs_the_rest() {
             },
         )
         .unwrap();
-        assert_eq!(
-            r.evaluated, 2,
-            "shard {i}: its half of the first batch only"
-        );
-        let why = r.stopped.unwrap();
-        assert!(
-            why.contains("only a study's first batch can be sharded"),
-            "{why}"
-        );
+        let why = r.stopped.clone().unwrap();
+        assert!(why.contains("only a study's first batch can be sharded"), "{why}");
+        runs.push(r.evaluated);
     }
-    assert_eq!(load_evaluations(&d).unwrap().len(), 4);
+    assert_eq!(runs, [2, 3]);
+    let have: Vec<usize> = load_evaluations(&d).unwrap().iter().map(|e| e.index).collect();
+    assert_eq!(have, [0, 1, 2, 3, 5]);
     let r = run(&Stages, &d, &opts(2)).unwrap();
-    assert_eq!(r.evaluated, 2, "the merge runs the second stage");
+    assert_eq!(r.evaluated, 1, "the merge runs what is left of the second stage");
     assert_eq!(csv(&d), csv(&local));
     assert!(csv(&d).lines().count() == 7);
 }

@@ -156,7 +156,7 @@ impl BaseSpec {
     /// The base run's input, solved.
     pub fn build(&self) -> Result<BaseRun, String> {
         let input = match self {
-            BaseSpec::Run { dir } => crate::solve_run::input::input_from_run(
+            BaseSpec::Run { dir } => crate::solve_run::input_from_run(
                 dir,
                 &crate::solve_run::RunOverrides::default(),
             )

@@ -452,7 +452,13 @@ pub fn run_study(
                     ""
                 }
             );
-            write_shard_record(dir, i, n, &tasks, &note)?;
+            // Its share of everything so far: what merge checks is there.
+            let all: BTreeSet<usize> = done
+                .iter()
+                .map(|e| e.index)
+                .chain(tasks.iter().map(|t| t.index))
+                .collect();
+            write_shard_record(dir, i, n, &all, &note)?;
             report.stopped = Some(note);
             report.total = done.len();
             report.elapsed_s = t0.elapsed().as_secs_f64();
@@ -466,7 +472,8 @@ pub fn run_study(
         let note = format!(
             "shard {i}/{n}: the study is finished; `poolside study merge` writes its table"
         );
-        write_shard_record(dir, i, n, &[], &note)?;
+        let all: BTreeSet<usize> = done.iter().map(|e| e.index).collect();
+        write_shard_record(dir, i, n, &all, &note)?;
         report.stopped = Some(note);
     } else {
         write_tables(dir, &done)?;
@@ -485,7 +492,7 @@ fn write_shard_record(
     dir: &Path,
     i: usize,
     n: usize,
-    tasks: &[Task],
+    indices: &BTreeSet<usize>,
     note: &str,
 ) -> Result<(), StudyError> {
     let sd = shards_dir(dir);
@@ -493,11 +500,7 @@ fn write_shard_record(
     let rec = ShardRecord {
         shard: i,
         shards: n,
-        indices: tasks
-            .iter()
-            .map(|t| t.index)
-            .filter(|k| k % n == i)
-            .collect(),
+        indices: indices.iter().copied().filter(|k| k % n == i).collect(),
         note: note.into(),
     };
     crate::files::write_json_atomic(&sd.join(format!("{i}-of-{n}.json")), &rec).map_err(store)
