@@ -139,13 +139,18 @@ fn the_table_has_a_row_per_grid_point_and_thrust_scales_with_density() {
                 <= 1e-12 * a.outputs["mean_thrust_n"].abs()
         );
     }
-    // Stronger muscles meet the same joint moments at a lower activity.
+    // The min/max recruitment is homogeneous in the strengths: scaled by
+    // k, the same muscle forces are met at activities divided by k, so the
+    // peak activity × k is the same at 0.8 and 1.25 (the solver's
+    // refinement reaches ~1e-12; 1e-9 relative).
     let (weak, strong) = (get(0.8, 3.5, 998.0), get(1.25, 3.5, 998.0));
+    let (a, b) = (
+        0.8 * weak.outputs["mean_max_activity"],
+        1.25 * strong.outputs["mean_max_activity"],
+    );
     assert!(
-        strong.outputs["mean_max_activity"] < weak.outputs["mean_max_activity"],
-        "activity {} (×1.25) vs {} (×0.8)",
-        strong.outputs["mean_max_activity"],
-        weak.outputs["mean_max_activity"]
+        (a - b).abs() <= 1e-9 * a,
+        "activity × strength {a} (×0.8) vs {b} (×1.25)"
     );
 }
 
@@ -382,14 +387,24 @@ fn an_adaptive_study_shards_its_first_batch_and_merge_runs_the_rest() {
         )
         .unwrap();
         let why = r.stopped.clone().unwrap();
-        assert!(why.contains("only a study's first batch can be sharded"), "{why}");
+        assert!(
+            why.contains("only a study's first batch can be sharded"),
+            "{why}"
+        );
         runs.push(r.evaluated);
     }
     assert_eq!(runs, [2, 3]);
-    let have: Vec<usize> = load_evaluations(&d).unwrap().iter().map(|e| e.index).collect();
+    let have: Vec<usize> = load_evaluations(&d)
+        .unwrap()
+        .iter()
+        .map(|e| e.index)
+        .collect();
     assert_eq!(have, [0, 1, 2, 3, 5]);
     let r = run(&Stages, &d, &opts(2)).unwrap();
-    assert_eq!(r.evaluated, 1, "the merge runs what is left of the second stage");
+    assert_eq!(
+        r.evaluated, 1,
+        "the merge runs what is left of the second stage"
+    );
     assert_eq!(csv(&d), csv(&local));
     assert!(csv(&d).lines().count() == 7);
 }
