@@ -156,11 +156,10 @@ impl BaseSpec {
     /// The base run's input, solved.
     pub fn build(&self) -> Result<BaseRun, String> {
         let input = match self {
-            BaseSpec::Run { dir } => crate::solve_run::input_from_run(
-                dir,
-                &crate::solve_run::RunOverrides::default(),
-            )
-            .map_err(|e| format!("base run {}: {e}", dir.display()))?,
+            BaseSpec::Run { dir } => {
+                crate::solve_run::input_from_run(dir, &crate::solve_run::RunOverrides::default())
+                    .map_err(|e| format!("base run {}: {e}", dir.display()))?
+            }
             BaseSpec::Virtual { technique, kicks } => {
                 let t: crate::demo::Technique = technique.parse()?;
                 crate::bench::synthetic_solve_input_for(*kicks, t)
