@@ -22,6 +22,10 @@ pub mod fourier;
 pub mod optimise;
 pub mod tuning;
 
+pub mod runner;
+pub mod slurm;
+pub mod sweep;
+
 /// A solve's result figures by name: every numeric top-level field of
 /// `results.json` (`mean_thrust_n`, `work_out_j`, `muscle_work_j`,
 /// `propulsive_efficiency`, `mean_max_activity`, `strouhal`, …), finite
