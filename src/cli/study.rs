@@ -32,9 +32,32 @@ pub enum StudyCommand {
         #[command(flatten)]
         args: SweepArgs,
     },
-    // The other studies go here, one line each, e.g.
-    // Tuning { #[command(flatten)] new: NewStudyArgs, #[command(flatten)] args: crate::study::tuning::TuningArgs },
-    // with their arm in `run` below and in `study_from_json`.
+    /// Kinematic tuning (thesis ch. 5, eq. 5.1): the run's joint angles as
+    /// Fourier series, their amplitudes scaled by k, the speed iterated
+    /// against an equivalent drag until it settles.
+    Tuning {
+        #[command(flatten)]
+        new: NewStudyArgs,
+        #[command(flatten)]
+        args: crate::study::tuning::TuningArgs,
+    },
+    /// Digitisation-error Monte Carlo (thesis ch. 6): normal errors on each
+    /// node alone and on all together, through the whole chain.
+    Montecarlo {
+        #[command(flatten)]
+        new: NewStudyArgs,
+        #[command(flatten)]
+        args: crate::study::montecarlo::MonteCarloArgs,
+    },
+    /// Surrogate multi-objective optimisation (thesis ch. 7): Fourier
+    /// coefficients of chosen joints, Kriging + expected hypervolume
+    /// improvement, and NSGA-II on the model itself.
+    Optimise {
+        #[command(flatten)]
+        new: NewStudyArgs,
+        #[command(flatten)]
+        args: crate::study::optimise::OptimiseArgs,
+    },
     /// Resume a study folder, or run one shard of it (an array task).
     Run {
         dir: PathBuf,
@@ -179,12 +202,17 @@ pub fn study_from_json(
 ) -> Result<Box<dyn Study>, StudyError> {
     match kind {
         "sweep" => Ok(Box::new(Sweep::from_settings(settings, base, seed)?)),
-        // The other studies' arms go here, e.g.
-        // "tuning" => Ok(Box::new(crate::study::tuning::Tuning::from_settings(settings, base, seed)?)),
-        // "montecarlo" => Ok(Box::new(crate::study::montecarlo::MonteCarlo::from_settings(settings, base, seed)?)),
-        // "optimise" => Ok(Box::new(crate::study::optimise::Optimise::from_settings(settings, base, seed)?)),
+        "tuning" => Ok(Box::new(crate::study::tuning::TuningStudy::from_settings(
+            settings, base, seed,
+        )?)),
+        "montecarlo" => Ok(Box::new(
+            crate::study::montecarlo::MonteCarloStudy::from_settings(settings, base, seed)?,
+        )),
+        "optimise" => Ok(Box::new(
+            crate::study::optimise::OptimiseStudy::from_settings(settings, base, seed)?,
+        )),
         other => Err(StudyError::Settings(format!(
-            "unknown study kind '{other}' (sweep)"
+            "unknown study kind '{other}' (sweep, tuning, montecarlo, optimise)"
         ))),
     }
 }
@@ -193,6 +221,9 @@ pub fn study_from_json(
 pub fn run(a: &StudyArgs) -> Result<(), String> {
     match &a.command {
         StudyCommand::Sweep { new, args } => new_study("sweep", new, args.settings_json()),
+        StudyCommand::Tuning { new, args } => new_study("tuning", new, args.settings()),
+        StudyCommand::Montecarlo { new, args } => new_study("montecarlo", new, args.settings()),
+        StudyCommand::Optimise { new, args } => new_study("optimise", new, args.settings()),
         StudyCommand::Run {
             dir,
             shard,

@@ -9,22 +9,21 @@
 //! figures of a solve ([`figures_of`]), the record of one evaluation
 //! ([`Evaluation`]) and per-evaluation seeds ([`seed_for`]).
 
-use crate::body::points::{N_POINTS, PointSeries, Units};
 use crate::body::Landmark;
-use crate::model::chain::{SolveError, SolveInput, SolveOutput, Smoothing, solve_chain};
+use crate::body::points::{N_POINTS, PointSeries, Units};
+use crate::model::chain::{Smoothing, SolveError, SolveInput, SolveOutput, solve_chain};
 use crate::model::kinematics::{JointSeries, rebuild_points};
 use crate::run::results::Results;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-pub mod montecarlo;
 
 pub mod fourier;
+pub mod montecarlo;
 pub mod optimise;
-pub mod tuning;
-
 pub mod runner;
 pub mod slurm;
 pub mod sweep;
+pub mod tuning;
 
 /// A solve's result figures by name: every numeric top-level field of
 /// `results.json` (`mean_thrust_n`, `work_out_j`, `muscle_work_j`,
@@ -113,7 +112,11 @@ impl BaseRun {
                 .get(i)
                 .map(|p| p[Landmark::Hip.index()])
                 .unwrap_or([0.0, 0.0]);
-            k.push(angles.t_s[i], rebuild_points(hip, a, &out.lengths), [1.0; N_POINTS]);
+            k.push(
+                angles.t_s[i],
+                rebuild_points(hip, a, &out.lengths),
+                [1.0; N_POINTS],
+            );
         }
         let mut input = self.input.clone();
         input.kinematics = k;
@@ -138,7 +141,9 @@ pub enum StudyError {
     },
     #[error("{0}")]
     Store(String),
-    #[error("interrupted after {done} of {planned} evaluations (finished ones are kept; run again to resume)")]
+    #[error(
+        "interrupted after {done} of {planned} evaluations (finished ones are kept; run again to resume)"
+    )]
     Interrupted { done: usize, planned: usize },
 }
 
