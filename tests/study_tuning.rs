@@ -151,9 +151,9 @@ fn coefficients_are_settable_by_name_and_scaling_leaves_the_means() {
     g.set("knee.a1", a1 + 10.0).unwrap();
     let after = g.joint_series(&t);
     let w = 2.0 * PI * fk.frequency_hz;
-    for i in 0..2 {
+    for (i, ti) in t.iter().enumerate() {
         let d = (after.angles[i].get(Joint::Knee) - before.angles[i].get(Joint::Knee)).to_degrees();
-        let want = 10.0 * (w * (t[i] - fk.t0_s)).cos();
+        let want = 10.0 * (w * (ti - fk.t0_s)).cos();
         assert!((d - want).abs() < 1e-9, "{d} {want}");
         assert_eq!(
             after.angles[i].get(Joint::Hip),
