@@ -57,11 +57,12 @@ fn runs_ok(cmd: &str, args: &[&str]) -> bool {
 /// as root (CI) permission bits are ignored, so the folder is made
 /// read-only by the file system itself — a read-only bind mount in a
 /// private mount namespace (gone when the process ends), else the
-/// immutable attribute (`chattr +i`) on every folder; as another user the
-/// permission bits (`POOLSIDE_TEST_NO_MOUNT=1` skips the mount, to try the
-/// others). Before poolside runs, creating a file in `probe` must
-/// fail, so the read-only path is really taken. Returns the output, the
-/// child's process id and how the folder was made read-only.
+/// immutable attribute (`chattr +i`) on every folder and file; as another
+/// user the permission bits (`POOLSIDE_TEST_NO_MOUNT=1` skips the mount, to
+/// try the others). Before poolside runs, creating a file in `probe` and
+/// appending to any file must fail, so the read-only path is really
+/// taken. Returns the output, the child's process id and how the folder
+/// was made read-only.
 fn poolside_read_only(root: &Path, probe: &Path, args: &[&str]) -> (Output, u32, &'static str) {
     let bin = common::bin();
     let root_s = root.to_str().unwrap();
@@ -91,11 +92,19 @@ fn poolside_read_only(root: &Path, probe: &Path, args: &[&str]) -> (Output, u32,
             );
         }
     }
+    // Every folder and every file: a folder that only refuses new entries
+    // still lets its files be rewritten in place, so it is not read-only.
     let dirs = dirs_under(root);
+    let files: Vec<PathBuf> = dirs
+        .iter()
+        .flat_map(|d| std::fs::read_dir(d).unwrap().flatten())
+        .filter(|e| e.file_type().unwrap().is_file())
+        .map(|e| e.path())
+        .collect();
     let root_user = unsafe { libc::geteuid() } == 0;
     let how = if root_user {
         let mut args = vec!["+i".to_string()];
-        args.extend(dirs.iter().map(|d| d.display().to_string()));
+        args.extend(dirs.iter().chain(&files).map(|d| d.display().to_string()));
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         assert!(
             runs_ok("chattr", &args),
@@ -108,9 +117,15 @@ fn poolside_read_only(root: &Path, probe: &Path, args: &[&str]) -> (Output, u32,
         for d in &dirs {
             std::fs::set_permissions(d, std::fs::Permissions::from_mode(0o555)).unwrap();
         }
-        "permission bits (chmod 555, not root)"
+        for f in &files {
+            std::fs::set_permissions(f, std::fs::Permissions::from_mode(0o444)).unwrap();
+        }
+        "permission bits (chmod 555 folders, 444 files; not root)"
     };
-    let writable = std::fs::write(&probe_file, b"x").is_ok();
+    let writable = std::fs::write(&probe_file, b"x").is_ok()
+        || files
+            .iter()
+            .any(|f| std::fs::OpenOptions::new().append(true).open(f).is_ok());
     let child = Command::new(bin)
         .args(args)
         .stdout(std::process::Stdio::piped())
@@ -121,13 +136,16 @@ fn poolside_read_only(root: &Path, probe: &Path, args: &[&str]) -> (Output, u32,
     let out = child.wait_with_output().unwrap();
     if root_user {
         let mut args = vec!["-i".to_string()];
-        args.extend(dirs.iter().map(|d| d.display().to_string()));
+        args.extend(dirs.iter().chain(&files).map(|d| d.display().to_string()));
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         assert!(runs_ok("chattr", &args));
     } else {
         use std::os::unix::fs::PermissionsExt;
         for d in &dirs {
             std::fs::set_permissions(d, std::fs::Permissions::from_mode(0o755)).unwrap();
+        }
+        for f in &files {
+            std::fs::set_permissions(f, std::fs::Permissions::from_mode(0o644)).unwrap();
         }
     }
     assert!(!writable, "{how} left the folder writable");
