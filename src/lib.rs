@@ -24,6 +24,7 @@ pub mod demo;
 pub mod files;
 pub mod fuzz;
 pub mod model;
+pub mod plot_font;
 pub mod protocol;
 pub mod rng;
 pub mod run;

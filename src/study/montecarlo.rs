@@ -53,16 +53,9 @@ pub const KIND: &str = "montecarlo";
 pub const THESIS_SIGMA_M: f64 = 0.035;
 /// The thesis's repetitions per node (its muscle study used 10).
 pub const DEFAULT_REPETITIONS: usize = 100;
-/// The digitised nodes of thesis §6.3, toe to fingertip.
-pub const NODES: [Landmark; 7] = [
-    Landmark::ToeTip,
-    Landmark::Ankle,
-    Landmark::Knee,
-    Landmark::Hip,
-    Landmark::Shoulder,
-    Landmark::Wrist,
-    Landmark::Fingertip,
-];
+/// The digitised nodes of thesis §6.3, toe to fingertip: the points every
+/// frame must have.
+pub const NODES: [Landmark; 7] = crate::body::points::REQUIRED;
 /// The case with an independent error on every node at once.
 pub const ALL: &str = "all";
 /// The figures whose spread is tabulated: Table 6.2's two (T̄ and the mean

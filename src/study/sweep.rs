@@ -347,7 +347,7 @@ enum Backend {
     Svg,
 }
 
-const FONT: &str = "sans-serif";
+use crate::plot_font::FONT;
 const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
@@ -357,18 +357,6 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
-/// The same embedded font as the app's figures (no font lookup).
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            FONT,
-            plotters::style::FontStyle::Normal,
-            epaint_default_fonts::UBUNTU_LIGHT,
-        );
-    });
-}
-
 fn plot(
     path: &Path,
     backend: Backend,
@@ -376,7 +364,7 @@ fn plot(
     fig: &str,
     lines: &[PlotLine],
 ) -> Result<(), StudyError> {
-    register_font();
+    crate::plot_font::register();
     let size = (1600, 1000);
     let r = match backend {
         Backend::Png => {

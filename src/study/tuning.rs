@@ -850,20 +850,7 @@ pub struct Panel {
     pub points: Vec<(f64, f64, bool)>,
 }
 
-/// The figures' font: embedded, so drawing needs no font lookup (as the
-/// feedback figure's, `ui/export/figure.rs`, which this layer may not use).
-const FONT: &str = "sans-serif";
-
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            FONT,
-            plotters::style::FontStyle::Normal,
-            epaint_default_fonts::UBUNTU_LIGHT,
-        );
-    });
-}
+use crate::plot_font::FONT;
 
 /// `<name>.png` and `<name>.svg`: one panel per figure against `k`,
 /// converged points blue, the others red.
@@ -874,7 +861,7 @@ pub fn write_figures(
     panels: &[Panel],
 ) -> Result<Vec<std::path::PathBuf>, String> {
     use plotters::prelude::*;
-    register_font();
+    crate::plot_font::register();
     const SIZE: (u32, u32) = (2400, 1300);
     let png = dir.join(format!("{name}.png"));
     let svg = dir.join(format!("{name}.svg"));

@@ -20,7 +20,7 @@ use thiserror::Error;
 
 /// The frame list written beside a clip.
 pub const CLIP_FRAMES_HEADER: &str = "clip_frame,source_frame,t_from_start_s";
-const FONT: &str = "sans-serif";
+use crate::plot_font::FONT;
 
 #[derive(Debug, Error)]
 pub enum ClipError {
@@ -130,22 +130,11 @@ impl Strip {
 pub const CURSOR_RGB: [u8; 3] = [255, 230, 0];
 const TRACE_RGB: RGBColor = RGBColor(80, 200, 255);
 
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            FONT,
-            plotters::style::FontStyle::Normal,
-            epaint_default_fonts::UBUNTU_LIGHT,
-        );
-    });
-}
-
 /// Draws the strip onto `img` for the frame at `t_s` (time from the run's
 /// start): a darkened band, the velocity trace, the cursor, and the time
 /// and velocity as text.
 pub fn burn_in(img: &mut RgbImage, strip: &Strip, t_s: f64) {
-    register_font();
+    crate::plot_font::register();
     let (w, h) = (img.width, img.height);
     let (x0, y0, x1, y1) = Strip::rect(w, h);
     let root = BitMapBackend::with_buffer(&mut img.data, (w as u32, h as u32)).into_drawing_area();
@@ -249,7 +238,7 @@ pub fn burn_drawings(img: &mut RgbImage, d: &Drawings, t_s: f64) {
     if visible.is_empty() {
         return;
     }
-    register_font();
+    crate::plot_font::register();
     let (w, h) = (img.width, img.height);
     let root = BitMapBackend::with_buffer(&mut img.data, (w as u32, h as u32)).into_drawing_area();
     let px = |p: [f64; 2]| (p[0].round() as i32, p[1].round() as i32);

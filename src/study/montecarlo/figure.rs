@@ -8,24 +8,13 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-const FONT: &str = "sans-serif";
+use crate::plot_font::FONT;
 const WIDTH: u32 = 1800;
 const HEIGHT: u32 = 700;
 
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            FONT,
-            plotters::style::FontStyle::Normal,
-            epaint_default_fonts::UBUNTU_LIGHT,
-        );
-    });
-}
-
 /// Writes the bars to `png` and `svg`.
 pub(super) fn draw_sd_bars(stats: &[CaseStats], png: &Path, svg: &Path) -> Result<(), String> {
-    register_font();
+    crate::plot_font::register();
     {
         let root = BitMapBackend::new(png, (WIDTH, HEIGHT)).into_drawing_area();
         draw(stats, &root)?;

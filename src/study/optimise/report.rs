@@ -13,20 +13,9 @@ use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
-const FONT: &str = "sans-serif";
+use crate::plot_font::FONT;
 const W: u32 = 1600;
 const H: u32 = 1100;
-
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            FONT,
-            plotters::style::FontStyle::Normal,
-            epaint_default_fonts::UBUNTU_LIGHT,
-        );
-    });
-}
 
 /// The chosen points of a history's front: the best of objective 1, the
 /// best of objective 2 and the knee (the front point farthest from the
@@ -449,7 +438,7 @@ trait Figure {
 }
 
 fn draw_file(path: &Path, fig: &impl Figure) -> Result<(), String> {
-    register_font();
+    crate::plot_font::register();
     let e = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     if path.extension().is_some_and(|x| x == "svg") {
         let root = SVGBackend::new(path, (W, H)).into_drawing_area();

@@ -18,22 +18,11 @@ use std::path::{Path, PathBuf};
 /// A4's proportions (√2), so the PDF page holds the figure whole.
 pub const PNG_WIDTH: u32 = 2400;
 pub const PNG_HEIGHT: u32 = 1697;
-const FONT: &str = "sans-serif";
+use crate::plot_font::FONT;
 /// Points per trace in the figure.
 const POINTS: usize = 1600;
 /// The y-axis label area of every row: one x origin for the stack.
 const Y_AREA: u32 = 150;
-
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            FONT,
-            plotters::style::FontStyle::Normal,
-            epaint_default_fonts::UBUNTU_LIGHT,
-        );
-    });
-}
 
 /// One line of a row: name, colour, (time from the run's start, value).
 #[derive(Debug, Clone)]
@@ -298,7 +287,7 @@ impl FeedbackFigure {
     where
         DB::ErrorType: 'static,
     {
-        register_font();
+        crate::plot_font::register();
         let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
         root.fill(&WHITE).map_err(e)?;
         let (w, _) = root.dim_in_pixel();
