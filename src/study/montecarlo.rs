@@ -452,10 +452,8 @@ impl Study for MonteCarloStudy {
         };
         match solve_chain(&input) {
             Ok(out) => {
+                // figures_of leaves out the solve's wall time: bit for bit.
                 let (mut f, verdict) = super::figures_of(&out);
-                // The solve's wall time is no result: without it the
-                // outputs are bit-for-bit the same on every machine.
-                f.remove("solve_seconds");
                 f.extend(time_step_deviations(&self.base.output, &out));
                 f.insert("error_rms_x_m".into(), rms[0]);
                 f.insert("error_rms_z_m".into(), rms[1]);
