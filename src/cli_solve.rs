@@ -65,6 +65,48 @@ pub struct SolveArgs {
     /// (recruitment_problems.jsonl), for checking with another solver.
     #[arg(long)]
     pub keep_problems: bool,
+    /// Repetitions of the uncertainty Monte Carlo after the solve (tracking,
+    /// pixel scale and tow-line speed perturbed; `study::uncertainty`),
+    /// kept in results.json and printed as ± per figure; 0 skips it.
+    #[arg(long, default_value_t = 20)]
+    pub uncertainty: usize,
+}
+
+/// The uncertainty of a solve written in `dir`, added to its results.json
+/// and printed (`mean thrust 39.8 ± 0.6 N (N=20)`).
+fn add_uncertainty(
+    n: usize,
+    dir: &Path,
+    input: &SolveInput,
+    output: &crate::model::chain::SolveOutput,
+) -> Result<(), String> {
+    use crate::study::uncertainty::{UncertaintySettings, headline_uncertainty, lines, write_into};
+    if n == 0 {
+        return Ok(());
+    }
+    let base = crate::study::BaseRun {
+        input: input.clone(),
+        output: output.clone(),
+    };
+    let s = UncertaintySettings {
+        n,
+        ..Default::default()
+    };
+    let u = headline_uncertainty(&base, &s);
+    if u.solved < 2 {
+        println!(
+            "uncertainty: only {} of {} perturbed solves solved; none kept",
+            u.solved, u.n
+        );
+        return Ok(());
+    }
+    let p = write_into(dir, &u)?;
+    let r = crate::run::results::Results::read(dir).map_err(|e| e.to_string())?;
+    for l in lines(&r) {
+        println!("{l}");
+    }
+    println!("wrote {} (uncertainty)", p.display());
+    Ok(())
 }
 
 fn poolside_reduction(enabled: bool) -> crate::model::residual_reduction::ReductionSettings {
@@ -190,7 +232,7 @@ pub fn run(a: &SolveArgs) -> Result<(), String> {
         for f in &done.files {
             println!("wrote {}", f.display());
         }
-        return Ok(());
+        return add_uncertainty(a.uncertainty, &done.dir, &done.input, &done.output);
     }
     if a.label.is_some() {
         return Err(
@@ -261,5 +303,5 @@ pub fn run(a: &SolveArgs) -> Result<(), String> {
     for f in files {
         println!("wrote {}", f.display());
     }
-    Ok(())
+    add_uncertainty(a.uncertainty, &out_dir, &input, &out)
 }

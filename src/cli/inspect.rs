@@ -246,6 +246,15 @@ pub fn inspect(dir: &std::path::Path) -> Result<(), String> {
     for line in crate::run::imu::inspect_lines(dir) {
         say!("{line}");
     }
+    // The solve's headline figures with their uncertainty, where it has one.
+    if let Ok(r) = crate::run::results::Results::read(dir)
+        && r.uncertainty.is_some()
+    {
+        say!("results  {}", r.verdict().as_str());
+        for line in crate::study::uncertainty::lines(&r) {
+            say!("  {line}");
+        }
+    }
     print!("{}", terminal_safe(&out));
     if damage.is_empty() {
         Ok(())

@@ -135,6 +135,12 @@ pub struct Results {
     pub residual_reduction: Option<crate::model::residual_reduction::ResidualReduction>,
     pub timings_s: BTreeMap<String, f64>,
     pub solve_seconds: Option<f64>,
+    /// The headline figures' spread over a Monte Carlo of the solve
+    /// (`study::uncertainty`), added after the main solve; absent in files
+    /// written before it or solved without it (left out when absent, so
+    /// such files read and write as before).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<Uncertainty>,
     #[serde(flatten)]
     pub extra: Map<String, Value>,
 }
@@ -194,9 +200,58 @@ impl Default for Results {
             residual_reduction: None,
             timings_s: BTreeMap::new(),
             solve_seconds: None,
+            uncertainty: None,
             extra: Map::new(),
         }
     }
+}
+
+/// One source of error the uncertainty Monte Carlo perturbs: what it is,
+/// its σ and how it enters the solve.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct UncertaintySource {
+    /// `tracking`, `pixel_scale`, `velocity_scale`, `velocity_noise`.
+    pub name: String,
+    pub sigma: f64,
+    /// Unit of `sigma` (`px`, `relative`, `m/s`).
+    pub unit: String,
+    /// How it is drawn, in words.
+    pub model: String,
+}
+
+/// One figure's spread over the repetitions that solved.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FigureSpread {
+    /// Repetitions in which the figure was computed.
+    pub n: usize,
+    pub mean: Option<f64>,
+    /// Sample standard deviation (n − 1); None for fewer than 2.
+    pub sd: Option<f64>,
+    /// 2.5 % and 97.5 % quantiles (linear between order statistics).
+    pub p2_5: Option<f64>,
+    pub p97_5: Option<f64>,
+}
+
+/// The headline figures' uncertainty: N repetitions of the solve with the
+/// inputs perturbed by the stated sources; each figure's SD and quantiles
+/// (SI, as the figures are stored), keyed by its results.json name.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Uncertainty {
+    /// Repetitions planned.
+    pub n: usize,
+    /// Repetitions that solved, and that failed.
+    pub solved: usize,
+    pub failed: usize,
+    pub seed: u64,
+    pub sources: Vec<UncertaintySource>,
+    pub figures: BTreeMap<String, FigureSpread>,
+    /// Wall time of the Monte Carlo.
+    pub seconds: f64,
+    /// Why fewer repetitions ran than planned (e.g. a solve waiting).
+    pub stopped: Option<String>,
 }
 
 /// The headline figures, for every screen and export that lists them.
@@ -255,6 +310,22 @@ impl Figure {
             Figure::KickAmplitude => "m",
             Figure::MeanMaxActivity => "× max. strength",
             Figure::CostPerMetre => "J/m",
+        }
+    }
+
+    /// The figure's name in results.json (and in the uncertainty block).
+    pub fn key(self) -> &'static str {
+        match self {
+            Figure::MeanThrust => "mean_thrust_n",
+            Figure::PeakThrust => "peak_thrust_n",
+            Figure::WorkOut => "work_out_j",
+            Figure::MuscleWork => "muscle_work_j",
+            Figure::PropulsiveEfficiency => "propulsive_efficiency",
+            Figure::Strouhal => "strouhal",
+            Figure::KickFrequency => "kick_frequency_hz",
+            Figure::KickAmplitude => "kick_amplitude_m",
+            Figure::MeanMaxActivity => "mean_max_activity",
+            Figure::CostPerMetre => "cost_of_transport_j_per_m",
         }
     }
 
@@ -458,6 +529,35 @@ impl Results {
             verdict,
             reason,
         }
+    }
+
+    /// A figure's Monte Carlo SD (SI, as stored) and the repetitions it
+    /// rests on; None without an uncertainty block, for fewer than 2
+    /// repetitions, or where the figure is not shown (invalid).
+    pub fn spread(&self, f: Figure) -> Option<(f64, usize)> {
+        if self.quality.verdict_of(f) == Verdict::Invalid || self.value(f).is_none() {
+            return None;
+        }
+        let u = self.uncertainty.as_ref()?;
+        let s = u.figures.get(f.key())?;
+        s.sd.filter(|x| x.is_finite()).map(|sd| (sd, s.n))
+    }
+
+    /// "± 0.6" in the figure's display unit (η_P in %), at the figure's
+    /// decimals, or with one significant digit where those would round the
+    /// SD to zero; None where [`spread`](Self::spread) is.
+    pub fn show_spread(&self, f: Figure) -> Option<String> {
+        let (sd, _) = self.spread(f)?;
+        let x = if f == Figure::PropulsiveEfficiency {
+            sd * 100.0
+        } else {
+            sd
+        };
+        let mut d = f.decimals();
+        if x > 0.0 && x < 0.5 * 10f64.powi(-(d as i32)) {
+            d = ((-x.log10()).floor() as usize + 1).min(6);
+        }
+        Some(format!("± {x:.d$}"))
     }
 
     /// Mean ± sd over the kicks of a per-kick figure, with the count; None

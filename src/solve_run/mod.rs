@@ -194,6 +194,9 @@ pub struct Solved {
     pub dir: PathBuf,
     pub summary: String,
     pub files: Vec<PathBuf>,
+    /// The chain's input as solved (for follow-up studies of the run,
+    /// e.g. `study::uncertainty`).
+    pub input: crate::model::chain::SolveInput,
     pub output: SolveOutput,
     /// The database could not be updated (the files are written).
     pub db_error: Option<String>,
@@ -246,6 +249,7 @@ pub fn solve_saved_run(
         dir: out_dir,
         summary: summary(&output),
         files,
+        input,
         output,
         db_error,
     })
@@ -280,6 +284,27 @@ fn record_in_database(
 /// The solver queue's job: `job.settings` is a [`RunSolveSettings`] as
 /// JSON; `job.label` overrides its label.
 pub fn queue_job(job: &Job, ctx: &JobContext) -> Result<JobOutcome, String> {
+    queue_job_inner(job, ctx, None)
+}
+
+/// As [`queue_job`], and once the results are written the job is
+/// announced finished ([`JobContext::announce`]: the screens show them)
+/// and `then` runs on the same worker with the solve, e.g. adding the
+/// results' uncertainty (a layer above this one, hence passed in). Its
+/// error becomes a note of the job's summary, never a failed solve.
+pub fn queue_job_then(
+    job: &Job,
+    ctx: &JobContext,
+    then: &dyn Fn(&Solved, &JobContext) -> Result<(), String>,
+) -> Result<JobOutcome, String> {
+    queue_job_inner(job, ctx, Some(then))
+}
+
+fn queue_job_inner(
+    job: &Job,
+    ctx: &JobContext,
+    then: Option<&dyn Fn(&Solved, &JobContext) -> Result<(), String>>,
+) -> Result<JobOutcome, String> {
     let mut s: RunSolveSettings = serde_json::from_value(job.settings.clone())
         .map_err(|e| format!("solver settings: {e}"))?;
     if job.label.is_some() {
@@ -291,14 +316,18 @@ pub fn queue_job(job: &Job, ctx: &JobContext) -> Result<JobOutcome, String> {
     };
     match solve_saved_run(&job.run_dir, &s, &progress) {
         Ok(done) => {
-            let mut summary = done.summary;
-            if let Some(e) = done.db_error {
+            let mut summary = done.summary.clone();
+            if let Some(e) = &done.db_error {
                 summary.push_str(&format!("\n  note: the database was not updated: {e}"));
             }
-            Ok(JobOutcome::Done {
-                summary,
-                results: done.dir.join(RESULTS_FILE),
-            })
+            let results = done.dir.join(RESULTS_FILE);
+            if let Some(then) = then {
+                ctx.announce(summary.clone(), results.clone());
+                if let Err(e) = then(&done, ctx) {
+                    summary.push_str(&format!("\n  note: {e}"));
+                }
+            }
+            Ok(JobOutcome::Done { summary, results })
         }
         Err(SolveError::Cancelled) => Ok(JobOutcome::Cancelled),
         Err(e) => Err(e.to_string()),

@@ -42,6 +42,12 @@ pub enum SolverEvent {
     Cancelled {
         job: u64,
     },
+    /// A job announced finished ([`JobContext::announce`]) rewrote its
+    /// results afterwards (e.g. added their uncertainty): read them again.
+    Updated {
+        job: u64,
+        results: PathBuf,
+    },
 }
 
 /// What a job function gets: progress reporting and the cancel flag.
@@ -49,10 +55,19 @@ pub struct JobContext<'a> {
     job: &'a Job,
     events: &'a Sender<SolverEvent>,
     cancel: &'a AtomicBool,
+    /// The queue's waiting jobs.
+    jobs: &'a Receiver<(Job, Arc<AtomicBool>)>,
+    /// The job's results were announced ([`announce`](Self::announce)).
+    announced: AtomicBool,
 }
 
 impl JobContext<'_> {
+    /// Progress of a job not yet announced finished (after that the
+    /// screens show its results, so progress is not sent).
     pub fn progress(&self, fraction: f64, stage: &str) {
+        if self.announced.load(Ordering::SeqCst) {
+            return;
+        }
         let _ = self.events.try_send(SolverEvent::Progress {
             job: self.job.id,
             fraction: fraction.clamp(0.0, 1.0),
@@ -63,6 +78,26 @@ impl JobContext<'_> {
     /// Long stages check this between steps and return early.
     pub fn cancelled(&self) -> bool {
         self.cancel.load(Ordering::SeqCst)
+    }
+
+    /// Jobs waiting behind this one (follow-up work gives way to them).
+    pub fn waiting(&self) -> usize {
+        self.jobs.len()
+    }
+
+    /// Sends the job's `Finished` now, before its follow-up work (which
+    /// may rewrite the results): the screens show the results at once; the
+    /// job's end then sends [`SolverEvent::Updated`] instead of a second
+    /// final event (a failure or cancel of the follow-up sends nothing: the
+    /// announced results stand).
+    pub fn announce(&self, summary: String, results: PathBuf) {
+        if !self.announced.swap(true, Ordering::SeqCst) {
+            let _ = self.events.send(SolverEvent::Finished {
+                job: self.job.id,
+                summary,
+                results,
+            });
+        }
     }
 }
 
@@ -112,7 +147,7 @@ impl SolverQueue {
                 std::thread::Builder::new()
                     .name(format!("solver-{i}"))
                     .spawn(move || {
-                        for (job, cancel) in rx {
+                        for (job, cancel) in rx.iter() {
                             let id = job.id;
                             let send = |e| {
                                 let _ = tx.send(e);
@@ -125,13 +160,21 @@ impl SolverQueue {
                                     job: &job,
                                     events: &tx,
                                     cancel: &cancel,
+                                    jobs: &rx,
+                                    announced: AtomicBool::new(false),
                                 };
                                 // A panic in a solver must not take the queue down.
                                 let out =
                                     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                                         f(&job, &ctx)
                                     }));
-                                send(match out {
+                                let announced = ctx.announced.load(Ordering::SeqCst);
+                                match out {
+                                    Ok(Ok(JobOutcome::Done { results, .. })) if announced => {
+                                        send(SolverEvent::Updated { job: id, results })
+                                    }
+                                    _ if announced => {}
+                                    out => send(match out {
                                     Ok(Ok(JobOutcome::Done { summary, results })) => {
                                         SolverEvent::Finished {
                                             job: id,
@@ -148,7 +191,8 @@ impl SolverQueue {
                                         message: "the solver stopped unexpectedly (internal error)"
                                             .into(),
                                     },
-                                });
+                                }),
+                                }
                             }
                             if let Ok(mut c) = cancels.lock() {
                                 c.retain(|(j, _)| *j != id);

@@ -17,6 +17,8 @@ use crate::run::results::Results;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+pub mod uncertainty;
+
 /// A solve's result figures by name: every numeric top-level field of
 /// `results.json` (`mean_thrust_n`, `work_out_j`, `muscle_work_j`,
 /// `propulsive_efficiency`, `mean_max_activity`, `strouhal`, …), finite

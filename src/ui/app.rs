@@ -38,10 +38,11 @@ pub enum Tab {
     Overlay,
     Digitise,
     Browser,
+    Studies,
 }
 
 impl Tab {
-    const ALL: [Tab; 7] = [
+    const ALL: [Tab; 8] = [
         Tab::Operator,
         Tab::Calibration,
         Tab::Feedback,
@@ -49,6 +50,7 @@ impl Tab {
         Tab::Overlay,
         Tab::Digitise,
         Tab::Browser,
+        Tab::Studies,
     ];
     fn label(self) -> &'static str {
         match self {
@@ -59,6 +61,7 @@ impl Tab {
             Tab::Overlay => "Overlay",
             Tab::Digitise => "Digitise",
             Tab::Browser => "Runs",
+            Tab::Studies => "Studies",
         }
     }
 }
@@ -113,6 +116,8 @@ pub struct App {
     pub browser: BrowserState,
     pub athlete: AthleteState,
     pub digitiser: super::digitiser::DigitiserState,
+    /// The Studies tab (studies run on their own thread).
+    pub studies: super::studies::StudiesState,
     /// What the panels asked for this frame (applied after they ran).
     commands: Vec<Command>,
 }
@@ -189,6 +194,7 @@ impl App {
             browser: BrowserState::default(),
             athlete: AthleteState::default(),
             digitiser: Default::default(),
+            studies: Default::default(),
             commands: Vec::new(),
         };
         if start_rig {
@@ -618,6 +624,11 @@ impl App {
                     self.feedback.frames.as_mut(),
                 ),
                 Tab::Browser => browser::show(ui, &mut self.browser, &mut panel_ctx!(self)),
+                Tab::Studies => super::studies::show(
+                    ui,
+                    &mut self.studies,
+                    self.feedback.run.as_ref().map(|r| r.dir.as_path()),
+                ),
             });
         }
         if self.athlete.open {

@@ -26,6 +26,7 @@ pub mod rig;
 pub mod rundata;
 pub mod settings;
 pub mod solver;
+pub mod studies;
 pub mod timing;
 pub mod traces;
 pub mod trends;

@@ -11,7 +11,7 @@ use crate::run::results::results_dir;
 use crate::run::results::{Figure, Results};
 use crate::solve_run::queue::{SolverEvent, SolverQueue};
 use crate::solve_run::{RunSolveSettings, StoredResult};
-use crate::solve_run::{queue_job, stored_results};
+use crate::solve_run::stored_results;
 use eframe::egui;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -210,7 +210,8 @@ pub fn new_queue(ctx: &egui::Context) -> SolverQueue {
     SolverQueue::with_waker(
         1,
         16,
-        Arc::new(queue_job),
+        // The solve, then its uncertainty (after the results are shown).
+        Arc::new(crate::study::uncertainty::queue_job),
         Some(Arc::new(move || c.request_repaint())),
     )
 }
@@ -273,7 +274,8 @@ pub fn poll_events(queue: Option<&SolverQueue>, solves: &mut [SolveTask]) -> Sol
                 | SolverEvent::Progress { job, .. }
                 | SolverEvent::Finished { job, .. }
                 | SolverEvent::Failed { job, .. }
-                | SolverEvent::Cancelled { job } => *job,
+                | SolverEvent::Cancelled { job }
+                | SolverEvent::Updated { job, .. } => *job,
             };
             let Some(task) = solves.iter_mut().find(|t| t.job == job) else {
                 continue;
@@ -320,6 +322,11 @@ pub fn poll_events(queue: Option<&SolverQueue>, solves: &mut [SolveTask]) -> Sol
                     task.state = TaskState::Failed(message);
                 }
                 SolverEvent::Cancelled { .. } => task.state = TaskState::Cancelled,
+                // The results were rewritten after they were shown (their
+                // uncertainty added): the screens read them again.
+                SolverEvent::Updated { .. } => {
+                    finished.push((task.run_dir.clone(), task.settings.label.clone()))
+                }
             }
         }
     }
@@ -399,6 +406,14 @@ pub fn results_panel(ui: &mut egui::Ui, res: &mut RunResults, dir: &Path, cx: &m
                         ui.end_row();
                     }
                 });
+            if let Some(u) = &r.uncertainty {
+                ui.small(format!(
+                    "± : SD over {} perturbed solves of {} (tracking, pixel scale, tow-line speed){}",
+                    u.solved,
+                    u.n,
+                    u.stopped.as_ref().map(|s| format!("; {s}")).unwrap_or_default()
+                ));
+            }
             ui.small("per kick (mean ± sd)");
             egui::Grid::new("per-kick")
                 .num_columns(2)

@@ -41,13 +41,18 @@ pub fn badge(ui: &mut egui::Ui, r: &Results) -> egui::Response {
 }
 
 /// A figure with its unit as text: "—" when invalid, a mark when
-/// questionable.
+/// questionable, "39.8 ± 0.6 N" where the result carries its uncertainty.
 pub fn figure_text(r: &Results, f: Figure) -> (String, Verdict, String) {
     let s = r.show(f);
+    // The Monte Carlo's SD where the result has one (`study::uncertainty`).
+    let value = match r.show_spread(f) {
+        Some(pm) if s.text != crate::run::results::NOT_SHOWN => format!("{} {pm}", s.text),
+        _ => s.text.clone(),
+    };
     let text = if s.text == crate::run::results::NOT_SHOWN || f.unit().is_empty() {
-        s.text.clone()
+        value
     } else {
-        format!("{} {}", s.text, f.unit())
+        format!("{value} {}", f.unit())
     };
     let text = if s.verdict == Verdict::Questionable {
         format!("{text} {QUESTIONABLE_MARK}")

@@ -164,7 +164,15 @@ impl FeedbackFigure {
                         (fig.label().to_string(), text, v)
                     })
                     .collect(),
-                super::super::verdict::line(r),
+                match &r.uncertainty {
+                    // What the ± are: the SD over the stated repetitions.
+                    Some(u) => format!(
+                        "{} · ± SD over N={} perturbed solves",
+                        super::super::verdict::line(r),
+                        u.solved
+                    ),
+                    None => super::super::verdict::line(r),
+                },
             ),
         };
         let kicks = run

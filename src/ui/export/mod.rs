@@ -67,14 +67,19 @@ pub fn signals_from_start(text: &str) -> String {
 }
 
 /// The headline figures as CSV: figure, value (SI; empty when the result
-/// is invalid), verdict, reason.
+/// is invalid), verdict, reason, and the Monte Carlo's SD (SI) with its
+/// repetitions where the result carries its uncertainty (else empty).
 pub fn results_csv(r: &Results) -> String {
     let q = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
-    let mut s = String::from("figure,value,verdict,reason\n");
+    let mut s = String::from("figure,value,verdict,reason,sd,n\n");
     for f in Figure::HEADLINE {
         let v = r.quality.verdict_of(f);
+        let (sd, n) = r
+            .spread(f)
+            .map(|(sd, n)| (sd.to_string(), n.to_string()))
+            .unwrap_or_default();
         s.push_str(&format!(
-            "{},{},{},{}\n",
+            "{},{},{},{},{sd},{n}\n",
             q(f.column()),
             r.trusted(f).map(|x| x.to_string()).unwrap_or_default(),
             v.as_str(),
