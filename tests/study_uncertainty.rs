@@ -94,7 +94,12 @@ fn the_sd_grows_with_sigma_and_mean_velocity_matches_its_analytic_sd() {
         u1.seconds
     );
     assert_eq!((u1.solved, u3.solved), (8, 8), "{u1:?}");
-    for k in ["mean_thrust_n", "work_out_j", "strouhal", "mean_velocity_m_s"] {
+    for k in [
+        "mean_thrust_n",
+        "work_out_j",
+        "strouhal",
+        "mean_velocity_m_s",
+    ] {
         let (a, b) = (sd(&u1, k), sd(&u3, k));
         println!("{k}: SD {a:.5} (σ×1), {b:.5} (σ×3)");
         assert!(a > 0.0 && b > 1.5 * a, "{k}: {a} → {b}");
@@ -160,7 +165,8 @@ fn results_with_uncertainty() -> Results {
     };
     u.figures.insert("mean_thrust_n".into(), spread(0.6));
     u.figures.insert("strouhal".into(), spread(0.004));
-    u.figures.insert("propulsive_efficiency".into(), spread(0.012));
+    u.figures
+        .insert("propulsive_efficiency".into(), spread(0.012));
     Results {
         mean_thrust_n: Some(39.8),
         strouhal: Some(0.95),
@@ -179,10 +185,19 @@ fn lines_read_value_plus_minus_sd_with_n() {
     assert_eq!(r.verdict(), Verdict::Valid);
     let l = lines(&r);
     println!("{}", l.join("\n"));
-    assert!(l.contains(&"mean thrust 39.8 ± 0.6 N (N=20)".to_string()), "{l:?}");
+    assert!(
+        l.contains(&"mean thrust 39.8 ± 0.6 N (N=20)".to_string()),
+        "{l:?}"
+    );
     // An SD below the figure's decimals keeps one significant digit.
-    assert!(l.contains(&"Strouhal number 0.95 ± 0.004 (N=20)".to_string()), "{l:?}");
-    assert!(l.contains(&"propulsive efficiency η_P 20.0 ± 1.2 % (N=20)".to_string()), "{l:?}");
+    assert!(
+        l.contains(&"Strouhal number 0.95 ± 0.004 (N=20)".to_string()),
+        "{l:?}"
+    );
+    assert!(
+        l.contains(&"propulsive efficiency η_P 20.0 ± 1.2 % (N=20)".to_string()),
+        "{l:?}"
+    );
     let back = Results::from_slice(r.to_json_pretty().as_bytes(), "x").unwrap();
     assert_eq!(back, r);
     let old = Results::from_slice(br#"{"mean_thrust_n": 41.5}"#, "old").unwrap();

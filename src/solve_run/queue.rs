@@ -137,39 +137,39 @@ impl SolverQueue {
         let (job_tx, job_rx) = bounded::<(Job, Arc<AtomicBool>)>(capacity.max(1));
         let (ev_tx, ev_rx) = bounded(1024);
         let cancels: CancelFlags = Arc::new(std::sync::Mutex::new(Vec::new()));
-        let workers = (0..workers.max(1))
-            .filter_map(|i| {
-                let rx = job_rx.clone();
-                let tx = ev_tx.clone();
-                let f = f.clone();
-                let cancels = cancels.clone();
-                let waker = waker.clone();
-                std::thread::Builder::new()
-                    .name(format!("solver-{i}"))
-                    .spawn(move || {
-                        for (job, cancel) in rx.iter() {
-                            let id = job.id;
-                            let send = |e| {
-                                let _ = tx.send(e);
-                            };
-                            if cancel.load(Ordering::SeqCst) {
-                                send(SolverEvent::Cancelled { job: id });
-                            } else {
-                                send(SolverEvent::Started { job: id });
-                                let ctx = JobContext {
-                                    job: &job,
-                                    events: &tx,
-                                    cancel: &cancel,
-                                    jobs: &rx,
-                                    announced: AtomicBool::new(false),
+        let workers =
+            (0..workers.max(1))
+                .filter_map(|i| {
+                    let rx = job_rx.clone();
+                    let tx = ev_tx.clone();
+                    let f = f.clone();
+                    let cancels = cancels.clone();
+                    let waker = waker.clone();
+                    std::thread::Builder::new()
+                        .name(format!("solver-{i}"))
+                        .spawn(move || {
+                            for (job, cancel) in rx.iter() {
+                                let id = job.id;
+                                let send = |e| {
+                                    let _ = tx.send(e);
                                 };
-                                // A panic in a solver must not take the queue down.
-                                let out =
-                                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                                        f(&job, &ctx)
-                                    }));
-                                let announced = ctx.announced.load(Ordering::SeqCst);
-                                match out {
+                                if cancel.load(Ordering::SeqCst) {
+                                    send(SolverEvent::Cancelled { job: id });
+                                } else {
+                                    send(SolverEvent::Started { job: id });
+                                    let ctx = JobContext {
+                                        job: &job,
+                                        events: &tx,
+                                        cancel: &cancel,
+                                        jobs: &rx,
+                                        announced: AtomicBool::new(false),
+                                    };
+                                    // A panic in a solver must not take the queue down.
+                                    let out = std::panic::catch_unwind(
+                                        std::panic::AssertUnwindSafe(|| f(&job, &ctx)),
+                                    );
+                                    let announced = ctx.announced.load(Ordering::SeqCst);
+                                    match out {
                                     Ok(Ok(JobOutcome::Done { results, .. })) if announced => {
                                         send(SolverEvent::Updated { job: id, results })
                                     }
@@ -193,18 +193,18 @@ impl SolverQueue {
                                     },
                                 }),
                                 }
+                                }
+                                if let Ok(mut c) = cancels.lock() {
+                                    c.retain(|(j, _)| *j != id);
+                                }
+                                if let Some(w) = &waker {
+                                    w();
+                                }
                             }
-                            if let Ok(mut c) = cancels.lock() {
-                                c.retain(|(j, _)| *j != id);
-                            }
-                            if let Some(w) = &waker {
-                                w();
-                            }
-                        }
-                    })
-                    .ok()
-            })
-            .collect();
+                        })
+                        .ok()
+                })
+                .collect();
         Self {
             jobs: job_tx,
             events: ev_rx,

@@ -321,7 +321,10 @@ pub fn uncertainty_of(
     let figures = HEADLINE_KEYS
         .iter()
         .map(|&k| {
-            let xs = ok.iter().filter_map(|e| e.outputs.get(k).copied()).collect();
+            let xs = ok
+                .iter()
+                .filter_map(|e| e.outputs.get(k).copied())
+                .collect();
             (k.to_string(), spread_of(xs))
         })
         .collect();
@@ -474,9 +477,7 @@ pub fn queue_job(job: &Job, ctx: &JobContext) -> Result<JobOutcome, String> {
         };
         // No progress events: the job was announced finished, and the
         // screens show its results, not a bar.
-        let u = headline_uncertainty_with(&base, &s, &|_| {
-            !ctx.cancelled() && ctx.waiting() == 0
-        });
+        let u = headline_uncertainty_with(&base, &s, &|_| !ctx.cancelled() && ctx.waiting() == 0);
         if u.solved >= 2 {
             write_into(&solved.dir, &u).map(|_| ())
         } else {

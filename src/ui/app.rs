@@ -801,9 +801,11 @@ impl eframe::App for App {
         eprintln!("{}", self.report_timing());
         // Stops a recording cleanly and the devices.
         self.res.rig = None;
-        // Queued solves are dropped; a running one finishes its run.
+        // Queued solves are dropped; a running one finishes its run. A
+        // solve whose results are shown may still be adding their
+        // uncertainty (its task is done): that stops too.
         if let Some(q) = self.res.solver.take() {
-            for t in self.solves.iter().filter(|t| t.active()) {
+            for t in self.solves.iter() {
                 q.cancel(t.job);
             }
             q.shutdown();

@@ -71,8 +71,8 @@ fn make_uncertainty(dir: &Path) -> Result<Box<dyn Study>, String> {
     if dir.as_os_str().is_empty() {
         return Err("choose a run folder".into());
     }
-    let input = crate::solve_run::input_from_run(dir, &Default::default())
-        .map_err(|e| e.to_string())?;
+    let input =
+        crate::solve_run::input_from_run(dir, &Default::default()).map_err(|e| e.to_string())?;
     let base = crate::study::BaseRun::solve(input).map_err(|e| e.to_string())?;
     Ok(Box::new(crate::study::uncertainty::UncertaintyStudy {
         base,
@@ -412,7 +412,9 @@ pub fn show(ui: &mut egui::Ui, st: &mut StudiesState, run: Option<&Path>) {
                     h.kind,
                     p.done,
                     total,
-                    p.eta_s.map(|s| format!(", {s:.0} s left")).unwrap_or_default()
+                    p.eta_s
+                        .map(|s| format!(", {s:.0} s left"))
+                        .unwrap_or_default()
                 )),
         );
     } else if let Some(p) = &st.progress {
