@@ -168,6 +168,7 @@ fn results_with_uncertainty() -> Results {
     u.figures
         .insert("propulsive_efficiency".into(), spread(0.012));
     Results {
+        valid: true,
         mean_thrust_n: Some(39.8),
         strouhal: Some(0.95),
         propulsive_efficiency: Some(0.2),

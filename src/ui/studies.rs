@@ -367,19 +367,21 @@ pub fn show(ui: &mut egui::Ui, st: &mut StudiesState, run: Option<&Path>) {
             }
         });
         ui.end_row();
-        ui.label("run folder");
+        let l = ui.label("run folder");
         ui.add(
             egui::TextEdit::singleline(&mut st.base_dir)
                 .hint_text(base.display().to_string())
                 .desired_width(420.0),
-        );
+        )
+        .labelled_by(l.id);
         ui.end_row();
-        ui.label("study folder");
+        let l = ui.label("study folder");
         ui.add(
             egui::TextEdit::singleline(&mut st.out_dir)
                 .hint_text(out.display().to_string())
                 .desired_width(420.0),
-        );
+        )
+        .labelled_by(l.id);
         ui.end_row();
     });
     ui.horizontal(|ui| {
