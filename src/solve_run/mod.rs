@@ -295,15 +295,18 @@ pub fn queue_job(job: &Job, ctx: &JobContext) -> Result<JobOutcome, String> {
 pub fn queue_job_then(
     job: &Job,
     ctx: &JobContext,
-    then: &dyn Fn(&Solved, &JobContext) -> Result<(), String>,
+    then: &FollowUp,
 ) -> Result<JobOutcome, String> {
     queue_job_inner(job, ctx, Some(then))
 }
 
+/// Work on a solved run after its results are announced (`queue_job_then`).
+pub type FollowUp = dyn Fn(&Solved, &JobContext) -> Result<(), String>;
+
 fn queue_job_inner(
     job: &Job,
     ctx: &JobContext,
-    then: Option<&dyn Fn(&Solved, &JobContext) -> Result<(), String>>,
+    then: Option<&FollowUp>,
 ) -> Result<JobOutcome, String> {
     let mut s: RunSolveSettings = serde_json::from_value(job.settings.clone())
         .map_err(|e| format!("solver settings: {e}"))?;
