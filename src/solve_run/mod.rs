@@ -292,11 +292,7 @@ pub fn queue_job(job: &Job, ctx: &JobContext) -> Result<JobOutcome, String> {
 /// and `then` runs on the same worker with the solve, e.g. adding the
 /// results' uncertainty (a layer above this one, hence passed in). Its
 /// error becomes a note of the job's summary, never a failed solve.
-pub fn queue_job_then(
-    job: &Job,
-    ctx: &JobContext,
-    then: &FollowUp,
-) -> Result<JobOutcome, String> {
+pub fn queue_job_then(job: &Job, ctx: &JobContext, then: &FollowUp) -> Result<JobOutcome, String> {
     queue_job_inner(job, ctx, Some(then))
 }
 
