@@ -321,10 +321,26 @@ pub fn synthetic_solve_input_for(
     kicks: usize,
     technique: crate::sim::swimmer::Technique,
 ) -> crate::model::chain::SolveInput {
+    virtual_solve_input(kicks, technique, crate::sim::swimmer::Dynamics::Prescribed)
+}
+
+/// As [`synthetic_solve_input_for`], with the swimmer's motion made as
+/// `dynamics` says: `Forward` is the demo's swimmer (the one `poolside
+/// demo` films: joint angles driving a body in water, a realistic
+/// ≈ 40 N), `Prescribed` the kinematic benchmark swimmer (its preset toe
+/// amplitude at the preset speed: St ≈ 0.96, ≈ 280 N).
+pub fn virtual_solve_input(
+    kicks: usize,
+    technique: crate::sim::swimmer::Technique,
+    dynamics: crate::sim::swimmer::Dynamics,
+) -> crate::model::chain::SolveInput {
     use crate::body::points::{N_POINTS, PointSeries, Units};
     use crate::model::chain::{SolveInput, SolveSettings, VelocityInput};
     use crate::sim::swimmer::{SwimmerParams, VirtualSwimmer};
-    let sw = VirtualSwimmer::new(SwimmerParams::preset(technique, 1));
+    let sw = VirtualSwimmer::new(SwimmerParams {
+        dynamics,
+        ..SwimmerParams::preset(technique, 1)
+    });
     let fps = 50.0;
     let span = (kicks as f64 + 1.2) / sw.params.kick_frequency_hz;
     let n = (span * fps).ceil() as usize;
@@ -344,7 +360,14 @@ pub fn synthetic_solve_input_for(
         mass_kg: Some(sw.params.mass_kg),
         body: crate::model::body::BodyModel::default_model(),
         settings: SolveSettings::default(),
-        source: format!("virtual swimmer {technique} (truth)"),
+        source: match dynamics {
+            crate::sim::swimmer::Dynamics::Prescribed => {
+                format!("virtual swimmer {technique} (truth)")
+            }
+            crate::sim::swimmer::Dynamics::Forward => {
+                format!("virtual swimmer {technique}, forward dynamics (truth)")
+            }
+        },
         notes: Vec::new(),
         extra: Vec::new(),
     }

@@ -4,12 +4,12 @@
 //! `study merge` gathers the shards, `study status` says where it stands.
 //! The machinery is `crate::study::runner`; see docs/studies-cluster.md.
 
-use crate::study::runner::{self, Progress, RunOptions, RunReport, StudyMeta};
+use crate::study::Study;
+use crate::study::registry::{self, BaseSpec};
+use crate::study::runner::{self, Progress, RunOptions, RunReport};
 use crate::study::slurm::{SlurmSettings, write_scripts};
-use crate::study::sweep::{Sweep, SweepArgs};
-use crate::study::{BaseRun, Study, StudyError};
+use crate::study::sweep::SweepArgs;
 use clap::{Args, Subcommand};
-use serde::{Deserialize, Serialize};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -58,6 +58,15 @@ pub enum StudyCommand {
         #[command(flatten)]
         args: crate::study::optimise::OptimiseArgs,
     },
+    /// The headline figures' uncertainty: the solve repeated with tracking,
+    /// pixel scale and tow-line speed perturbed (what `poolside solve
+    /// --uncertainty N` adds to results.json, as a study of its own).
+    Uncertainty {
+        #[command(flatten)]
+        new: NewStudyArgs,
+        #[command(flatten)]
+        args: crate::study::uncertainty::UncertaintyArgs,
+    },
     /// Resume a study folder, or run one shard of it (an array task).
     Run {
         dir: PathBuf,
@@ -104,6 +113,12 @@ pub struct NewStudyArgs {
     /// Kicks of the virtual swimmer's run.
     #[arg(long, default_value_t = 10, requires = "virtual_swimmer")]
     pub kicks: usize,
+    /// How the virtual swimmer moves: forward (the demo's swimmer, its
+    /// body driven by the joints in water) or prescribed (the kinematic
+    /// benchmark swimmer: the preset's toe amplitude at the preset speed,
+    /// St ≈ 0.96, which the solver itself grades invalid).
+    #[arg(long, default_value = "forward", value_parser = ["forward", "prescribed"], requires = "virtual_swimmer")]
+    pub dynamics: String,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Threads (default: every core).
@@ -147,73 +162,23 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     Ok((i, n))
 }
 
-/// How to rebuild the base run, saved in `study.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "source", rename_all = "lowercase")]
-pub enum BaseSpec {
-    /// A recorded run folder (absolute path).
-    Run { dir: PathBuf },
-    /// The virtual swimmer's true kinematics.
-    Virtual { technique: String, kicks: usize },
-}
-
-impl BaseSpec {
-    fn of(a: &NewStudyArgs) -> Result<Self, String> {
-        match (&a.run, a.virtual_swimmer) {
-            (Some(dir), _) => Ok(BaseSpec::Run {
-                dir: std::path::absolute(dir).map_err(|e| format!("{}: {e}", dir.display()))?,
-            }),
-            (None, Some(t)) => {
-                if a.kicks == 0 {
-                    return Err("--kicks must be at least 1".into());
-                }
-                Ok(BaseSpec::Virtual {
-                    technique: t.to_string(),
-                    kicks: a.kicks,
-                })
+/// The base run the options name.
+fn base_spec_of(a: &NewStudyArgs) -> Result<BaseSpec, String> {
+    match (&a.run, a.virtual_swimmer) {
+        (Some(dir), _) => Ok(BaseSpec::Run {
+            dir: std::path::absolute(dir).map_err(|e| format!("{}: {e}", dir.display()))?,
+        }),
+        (None, Some(t)) => {
+            if a.kicks == 0 {
+                return Err("--kicks must be at least 1".into());
             }
-            (None, None) => Err("give the base run: --run RUN_DIR or --virtual t1|t2".into()),
+            Ok(BaseSpec::Virtual {
+                technique: t.to_string(),
+                kicks: a.kicks,
+                dynamics: a.dynamics.clone(),
+            })
         }
-    }
-
-    /// The base run's input, solved.
-    pub fn build(&self) -> Result<BaseRun, String> {
-        let input = match self {
-            BaseSpec::Run { dir } => {
-                crate::solve_run::input_from_run(dir, &crate::solve_run::RunOverrides::default())
-                    .map_err(|e| format!("base run {}: {e}", dir.display()))?
-            }
-            BaseSpec::Virtual { technique, kicks } => {
-                let t: crate::demo::Technique = technique.parse()?;
-                crate::bench::synthetic_solve_input_for(*kicks, t)
-            }
-        };
-        BaseRun::solve(input).map_err(|e| StudyError::from(e).to_string())
-    }
-}
-
-/// The study of `kind` from its saved settings: the one registry the
-/// command line and `study run`/`merge` build studies through.
-pub fn study_from_json(
-    kind: &str,
-    settings: serde_json::Value,
-    base: Arc<BaseRun>,
-    seed: u64,
-) -> Result<Box<dyn Study>, StudyError> {
-    match kind {
-        "sweep" => Ok(Box::new(Sweep::from_settings(settings, base, seed)?)),
-        "tuning" => Ok(Box::new(crate::study::tuning::TuningStudy::from_settings(
-            settings, base, seed,
-        )?)),
-        "montecarlo" => Ok(Box::new(
-            crate::study::montecarlo::MonteCarloStudy::from_settings(settings, base, seed)?,
-        )),
-        "optimise" => Ok(Box::new(
-            crate::study::optimise::OptimiseStudy::from_settings(settings, base, seed)?,
-        )),
-        other => Err(StudyError::Settings(format!(
-            "unknown study kind '{other}' (sweep, tuning, montecarlo, optimise)"
-        ))),
+        (None, None) => Err("give the base run: --run RUN_DIR or --virtual t1|t2".into()),
     }
 }
 
@@ -224,12 +189,13 @@ pub fn run(a: &StudyArgs) -> Result<(), String> {
         StudyCommand::Tuning { new, args } => new_study("tuning", new, args.settings()),
         StudyCommand::Montecarlo { new, args } => new_study("montecarlo", new, args.settings()),
         StudyCommand::Optimise { new, args } => new_study("optimise", new, args.settings()),
+        StudyCommand::Uncertainty { new, args } => new_study("uncertainty", new, args.settings()),
         StudyCommand::Run {
             dir,
             shard,
             threads,
         } => {
-            let (study, _) = open(dir)?;
+            let study = open(dir)?;
             let report = run_here(study.as_ref(), dir, *shard, *threads)?;
             print_report(dir, &report);
             Ok(())
@@ -246,18 +212,10 @@ pub fn run(a: &StudyArgs) -> Result<(), String> {
 /// A new study (or the same one resumed): folder, base, then run or
 /// write the Slurm job.
 pub fn new_study(kind: &str, a: &NewStudyArgs, settings: serde_json::Value) -> Result<(), String> {
-    let spec = BaseSpec::of(a)?;
-    eprintln!("solving the base run …");
-    let base = Arc::new(spec.build()?);
-    let study = study_from_json(kind, settings, base, a.seed).map_err(|e| e.to_string())?;
+    let spec = base_spec_of(a)?;
     let dir = std::path::absolute(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
-    let meta = StudyMeta::new(
-        kind,
-        Some(a.seed),
-        study.settings_json(),
-        serde_json::to_value(&spec).map_err(|e| e.to_string())?,
-    );
-    runner::init_study_dir(&dir, &meta).map_err(|e| e.to_string())?;
+    eprintln!("solving the base run …");
+    let study = registry::create(kind, settings, &spec, a.seed, &dir)?;
     if a.slurm {
         let binary = match &a.binary {
             Some(b) => std::path::absolute(b).map_err(|e| format!("{}: {e}", b.display()))?,
@@ -297,22 +255,9 @@ pub fn new_study(kind: &str, a: &NewStudyArgs, settings: serde_json::Value) -> R
 }
 
 /// Reads `study.json` and rebuilds its study on its base run.
-pub fn open(dir: &Path) -> Result<(Box<dyn Study>, StudyMeta), String> {
-    let meta = runner::read_meta(dir).map_err(|e| e.to_string())?;
-    let spec: BaseSpec = serde_json::from_value(meta.base.clone()).map_err(|e| {
-        format!(
-            "{}: the base run is not recorded ({e}); this folder was not made by `poolside study`",
-            runner::meta_path(dir).display()
-        )
-    })?;
-    let seed = meta
-        .seed
-        .ok_or_else(|| format!("{}: no seed", runner::meta_path(dir).display()))?;
+fn open(dir: &Path) -> Result<Box<dyn Study>, String> {
     eprintln!("solving the base run …");
-    let base = Arc::new(spec.build()?);
-    let study = study_from_json(&meta.kind, meta.settings.clone(), base, seed)
-        .map_err(|e| e.to_string())?;
-    Ok((study, meta))
+    registry::open(dir).map(|(study, _)| study)
 }
 
 fn merge(dir: &Path, threads: Option<usize>, run_missing: bool) -> Result<(), String> {
@@ -331,7 +276,7 @@ fn merge(dir: &Path, threads: Option<usize>, run_missing: bool) -> Result<(), St
             ));
         }
     }
-    let (study, _) = open(dir)?;
+    let study = open(dir)?;
     let report = run_here(study.as_ref(), dir, None, threads)?;
     print_report(dir, &report);
     Ok(())
@@ -559,9 +504,16 @@ mod tests {
         let spec = BaseSpec::Virtual {
             technique: "t1".into(),
             kicks: 3,
+            dynamics: "forward".into(),
         };
         let j = serde_json::to_value(&spec).unwrap();
         assert_eq!(j["source"], "virtual");
         assert_eq!(serde_json::from_value::<BaseSpec>(j).unwrap(), spec);
+        // A folder from before `dynamics` was saved is of the kinematic swimmer.
+        let old: BaseSpec = serde_json::from_value(
+            serde_json::json!({"source": "virtual", "technique": "t1", "kicks": 3}),
+        )
+        .unwrap();
+        assert!(matches!(old, BaseSpec::Virtual { dynamics, .. } if dynamics == "prescribed"));
     }
 }

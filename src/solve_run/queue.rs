@@ -42,6 +42,12 @@ pub enum SolverEvent {
     Cancelled {
         job: u64,
     },
+    /// A job announced finished ([`JobContext::announce`]) rewrote its
+    /// results afterwards (e.g. added their uncertainty): read them again.
+    Updated {
+        job: u64,
+        results: PathBuf,
+    },
 }
 
 /// What a job function gets: progress reporting and the cancel flag.
@@ -49,10 +55,21 @@ pub struct JobContext<'a> {
     job: &'a Job,
     events: &'a Sender<SolverEvent>,
     cancel: &'a AtomicBool,
+    /// The queue's waiting jobs.
+    jobs: &'a Receiver<(Job, Arc<AtomicBool>)>,
+    /// Set when the queue is dropped: nobody reads the events any more.
+    closed: &'a AtomicBool,
+    /// The job's results were announced ([`announce`](Self::announce)).
+    announced: AtomicBool,
 }
 
 impl JobContext<'_> {
+    /// Progress of a job not yet announced finished (after that the
+    /// screens show its results, so progress is not sent).
     pub fn progress(&self, fraction: f64, stage: &str) {
+        if self.announced.load(Ordering::SeqCst) {
+            return;
+        }
         let _ = self.events.try_send(SolverEvent::Progress {
             job: self.job.id,
             fraction: fraction.clamp(0.0, 1.0),
@@ -63,6 +80,33 @@ impl JobContext<'_> {
     /// Long stages check this between steps and return early.
     pub fn cancelled(&self) -> bool {
         self.cancel.load(Ordering::SeqCst)
+    }
+
+    /// The queue was dropped (its owner is gone, e.g. a closed app or a
+    /// finished test): follow-up work that only adds to shown results
+    /// stops.
+    pub fn abandoned(&self) -> bool {
+        self.closed.load(Ordering::SeqCst)
+    }
+
+    /// Jobs waiting behind this one (follow-up work gives way to them).
+    pub fn waiting(&self) -> usize {
+        self.jobs.len()
+    }
+
+    /// Sends the job's `Finished` now, before its follow-up work (which
+    /// may rewrite the results): the screens show the results at once; the
+    /// job's end then sends [`SolverEvent::Updated`] instead of a second
+    /// final event (a failure or cancel of the follow-up sends nothing: the
+    /// announced results stand).
+    pub fn announce(&self, summary: String, results: PathBuf) {
+        if !self.announced.swap(true, Ordering::SeqCst) {
+            let _ = self.events.send(SolverEvent::Finished {
+                job: self.job.id,
+                summary,
+                results,
+            });
+        }
     }
 }
 
@@ -83,6 +127,66 @@ pub struct SolverQueue {
     cancels: CancelFlags,
     next_id: AtomicU64,
     workers: Vec<JoinHandle<()>>,
+    /// Held for its drop: tells running jobs that nobody listens.
+    _closed: ClosedOnDrop,
+}
+
+/// Raises its flag when dropped (with the queue that owns it).
+struct ClosedOnDrop(Arc<AtomicBool>);
+
+impl Drop for ClosedOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+}
+
+/// One job on a worker: its events, from `Started` to its last one.
+fn run_job(
+    job: &Job,
+    cancel: &AtomicBool,
+    f: &JobFn,
+    tx: &Sender<SolverEvent>,
+    waiting: &Receiver<(Job, Arc<AtomicBool>)>,
+    closed: &AtomicBool,
+) {
+    let id = job.id;
+    let send = |e| {
+        let _ = tx.send(e);
+    };
+    if cancel.load(Ordering::SeqCst) {
+        return send(SolverEvent::Cancelled { job: id });
+    }
+    send(SolverEvent::Started { job: id });
+    let ctx = JobContext {
+        job,
+        events: tx,
+        cancel,
+        jobs: waiting,
+        closed,
+        announced: AtomicBool::new(false),
+    };
+    // A panic in a solver must not take the queue down.
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(job, &ctx)));
+    if ctx.announced.load(Ordering::SeqCst) {
+        // `Finished` went out already: only a rewrite of the results is news.
+        if let Ok(Ok(JobOutcome::Done { results, .. })) = out {
+            send(SolverEvent::Updated { job: id, results });
+        }
+        return;
+    }
+    send(match out {
+        Ok(Ok(JobOutcome::Done { summary, results })) => SolverEvent::Finished {
+            job: id,
+            summary,
+            results,
+        },
+        Ok(Ok(JobOutcome::Cancelled)) => SolverEvent::Cancelled { job: id },
+        Ok(Err(message)) => SolverEvent::Failed { job: id, message },
+        Err(_) => SolverEvent::Failed {
+            job: id,
+            message: "the solver stopped unexpectedly (internal error)".into(),
+        },
+    });
 }
 
 impl SolverQueue {
@@ -102,56 +206,18 @@ impl SolverQueue {
         let (job_tx, job_rx) = bounded::<(Job, Arc<AtomicBool>)>(capacity.max(1));
         let (ev_tx, ev_rx) = bounded(1024);
         let cancels: CancelFlags = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let closed = Arc::new(AtomicBool::new(false));
         let workers = (0..workers.max(1))
             .filter_map(|i| {
-                let rx = job_rx.clone();
-                let tx = ev_tx.clone();
-                let f = f.clone();
-                let cancels = cancels.clone();
-                let waker = waker.clone();
+                let (rx, tx, f) = (job_rx.clone(), ev_tx.clone(), f.clone());
+                let (cancels, waker, closed) = (cancels.clone(), waker.clone(), closed.clone());
                 std::thread::Builder::new()
                     .name(format!("solver-{i}"))
                     .spawn(move || {
-                        for (job, cancel) in rx {
-                            let id = job.id;
-                            let send = |e| {
-                                let _ = tx.send(e);
-                            };
-                            if cancel.load(Ordering::SeqCst) {
-                                send(SolverEvent::Cancelled { job: id });
-                            } else {
-                                send(SolverEvent::Started { job: id });
-                                let ctx = JobContext {
-                                    job: &job,
-                                    events: &tx,
-                                    cancel: &cancel,
-                                };
-                                // A panic in a solver must not take the queue down.
-                                let out =
-                                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                                        f(&job, &ctx)
-                                    }));
-                                send(match out {
-                                    Ok(Ok(JobOutcome::Done { summary, results })) => {
-                                        SolverEvent::Finished {
-                                            job: id,
-                                            summary,
-                                            results,
-                                        }
-                                    }
-                                    Ok(Ok(JobOutcome::Cancelled)) => {
-                                        SolverEvent::Cancelled { job: id }
-                                    }
-                                    Ok(Err(message)) => SolverEvent::Failed { job: id, message },
-                                    Err(_) => SolverEvent::Failed {
-                                        job: id,
-                                        message: "the solver stopped unexpectedly (internal error)"
-                                            .into(),
-                                    },
-                                });
-                            }
+                        for (job, cancel) in rx.iter() {
+                            run_job(&job, &cancel, &*f, &tx, &rx, &closed);
                             if let Ok(mut c) = cancels.lock() {
-                                c.retain(|(j, _)| *j != id);
+                                c.retain(|(j, _)| *j != job.id);
                             }
                             if let Some(w) = &waker {
                                 w();
@@ -167,6 +233,7 @@ impl SolverQueue {
             cancels,
             next_id: AtomicU64::new(1),
             workers,
+            _closed: ClosedOnDrop(closed),
         }
     }
 

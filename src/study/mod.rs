@@ -20,10 +20,12 @@ use std::collections::BTreeMap;
 pub mod fourier;
 pub mod montecarlo;
 pub mod optimise;
+pub mod registry;
 pub mod runner;
 pub mod slurm;
 pub mod sweep;
 pub mod tuning;
+pub mod uncertainty;
 
 /// A solve's result figures by name: every numeric top-level field of
 /// `results.json` (`mean_thrust_n`, `work_out_j`, `muscle_work_j`,
