@@ -10,7 +10,7 @@ use crate::acquisition::camera::CameraReader;
 use crate::sim::camera::{SyntheticCamera, SyntheticCameraConfig};
 use crate::sim::daq::{DaqSimConfig, DaqSimulator};
 use crate::sim::shimmer::{CalibrationPosture, ShimmerSimulator, spawn_four};
-use crate::sim::swimmer::{Dynamics, SwimmerParams};
+use crate::sim::swimmer::SwimmerParams;
 use crate::station::config::{CameraStarter, camera_thread_error};
 use crate::station::controller::CalibrationStep;
 use crate::station::imu::ImuSensorSpec;
@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 /// The simulators' option types, as the command line names them.
 pub use crate::sim::daq::ContentFault;
 pub use crate::sim::shimmer::ShimmerSimArgs;
+pub use crate::sim::swimmer::Dynamics;
 pub use crate::sim::swimmer::Technique;
 
 /// The simulated DAQ box: its swimmer and the faults on its line.
@@ -286,4 +287,55 @@ impl Demo {
 /// `poolside sim shimmer`: one simulated Shimmer3 on a pty.
 pub fn run_shimmer_sim(a: &ShimmerSimArgs) -> Result<(), String> {
     crate::sim::shimmer::run_cli(a)
+}
+
+/// The virtual swimmer's true points and tow-line speed over `kicks`
+/// kicks, filmed at 50 Hz from t = 1 s (`bench::synthetic_solve_input_for`
+/// is the prescribed one), with the swimmer's motion made as
+/// `dynamics` says: `Forward` is the demo's swimmer (the one `poolside
+/// demo` films: joint angles driving a body in water, a realistic
+/// ≈ 40 N), `Prescribed` the kinematic benchmark swimmer (its preset toe
+/// amplitude at the preset speed: St ≈ 0.96, ≈ 280 N).
+pub fn virtual_solve_input(
+    kicks: usize,
+    technique: crate::sim::swimmer::Technique,
+    dynamics: crate::sim::swimmer::Dynamics,
+) -> crate::model::chain::SolveInput {
+    use crate::body::points::{N_POINTS, PointSeries, Units};
+    use crate::model::chain::{SolveInput, SolveSettings, VelocityInput};
+    use crate::sim::swimmer::{SwimmerParams, VirtualSwimmer};
+    let sw = VirtualSwimmer::new(SwimmerParams {
+        dynamics,
+        ..SwimmerParams::preset(technique, 1)
+    });
+    let fps = 50.0;
+    let span = (kicks as f64 + 1.2) / sw.params.kick_frequency_hz;
+    let n = (span * fps).ceil() as usize;
+    let mut k = PointSeries::new(Units::Metres);
+    for i in 0..n {
+        let t = 1.0 + i as f64 / fps;
+        k.push(t, sw.pose(t).points, [1.0; N_POINTS]);
+    }
+    let vt: Vec<f64> = (0..=((span + 0.2) * 1000.0) as usize)
+        .map(|i| 0.9 + i as f64 * 1e-3)
+        .collect();
+    let vv = vt.iter().map(|&t| sw.velocity_m_s(t)).collect();
+    SolveInput {
+        kinematics: k,
+        velocity: VelocityInput::Series { t_s: vt, v_m_s: vv },
+        height_m: sw.params.height_m,
+        mass_kg: Some(sw.params.mass_kg),
+        body: crate::model::body::BodyModel::default_model(),
+        settings: SolveSettings::default(),
+        source: match dynamics {
+            crate::sim::swimmer::Dynamics::Prescribed => {
+                format!("virtual swimmer {technique} (truth)")
+            }
+            crate::sim::swimmer::Dynamics::Forward => {
+                format!("virtual swimmer {technique}, forward dynamics (truth)")
+            }
+        },
+        notes: Vec::new(),
+        extra: Vec::new(),
+    }
 }

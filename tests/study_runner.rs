@@ -510,7 +510,7 @@ fn the_command_line_end_to_end() {
     assert_eq!((meta.kind.as_str(), meta.seed), ("sweep", Some(3)));
     assert_eq!(
         meta.base,
-        serde_json::json!({"source": "virtual", "technique": "t1", "kicks": 3})
+        serde_json::json!({"source": "virtual", "technique": "t1", "kicks": 3, "dynamics": "forward"})
     );
     let table = csv(&d);
     let lines: Vec<&str> = table.lines().collect();

@@ -71,14 +71,14 @@ impl BaseSpec {
                 kicks,
                 dynamics,
             } => {
-                use crate::sim::swimmer::Dynamics;
+                use crate::demo::Dynamics;
                 let t: crate::demo::Technique = technique.parse()?;
                 let d = match dynamics.as_str() {
                     "forward" => Dynamics::Forward,
                     "prescribed" => Dynamics::Prescribed,
                     o => return Err(format!("dynamics '{o}': forward or prescribed")),
                 };
-                crate::bench::virtual_solve_input(*kicks, t, d)
+                crate::demo::virtual_solve_input(*kicks, t, d)
             }
         };
         BaseRun::solve(input).map_err(|e| StudyError::from(e).to_string())
