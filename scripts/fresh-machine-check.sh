@@ -65,6 +65,14 @@ bind() { # bind SRC DST [ro]
   [ "${3:-}" = ro ] && mount -o remount,bind,ro "$2"
   mounts+=("$2")
 }
+rbind() { # rbind SRC DST: SRC with the mounts under it (/sys/fs/cgroup, which
+  # slurmd needs), made a slave so that unmounting the copy never
+  # propagates back to the host's mounts.
+  mkdir -p "$2"
+  mount --rbind "$1" "$2"
+  mount --make-rslave "$2"
+  mounts+=("$2")
+}
 cleanup() {
   set +e
   for ((i = ${#mounts[@]} - 1; i >= 0; i--)); do umount -l "${mounts[$i]}"; done
@@ -84,9 +92,8 @@ if [ ! -e "$root/etc/debian_version" ]; then
 fi
 cp /etc/resolv.conf "$root/etc/resolv.conf"
 bind /proc "$root/proc"
-bind /sys "$root/sys"
-bind /dev "$root/dev"
-bind /dev/pts "$root/dev/pts"
+rbind /sys "$root/sys"
+rbind /dev "$root/dev"
 
 extra=""
 if [ -n "$display" ]; then
