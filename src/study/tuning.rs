@@ -554,7 +554,7 @@ impl TuningStudy {
 
 /// The figures drawn against `k`: (key, label).
 const PANELS: [(&str, &str); 8] = [
-    ("mean_thrust_n", "mean thrust T̄ [N]"),
+    ("mean_thrust_n", "mean thrust [N]"),
     ("velocity_m_s", "velocity V [m/s]"),
     ("work_out_j", "work out W_O [J]"),
     ("muscle_work_j", "muscle work W_M [J]"),

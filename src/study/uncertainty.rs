@@ -412,7 +412,11 @@ impl UncertaintyStudy {
         ]
         .iter()
         .any(|x| !x.is_finite() || *x < 0.0);
-        if bad || settings.n < 2 || !(settings.min_confidence > 0.0) {
+        if bad
+            || settings.n < 2
+            || settings.min_confidence.is_nan()
+            || settings.min_confidence <= 0.0
+        {
             return Err(super::StudyError::Settings(
                 "uncertainty: every σ must be finite and ≥ 0, at least 2 repetitions, and a positive confidence floor".into(),
             ));

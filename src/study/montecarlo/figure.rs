@@ -37,7 +37,12 @@ where
     root.fill(&WHITE).map_err(e)?;
     let (left, right) = root.split_horizontally(WIDTH / 2);
     let panels = [
-        (&left, "mean_thrust_n", "SD of T̄ (N)", RGBColor(40, 90, 170)),
+        (
+            &left,
+            "mean_thrust_n",
+            "SD of mean thrust (N)",
+            RGBColor(40, 90, 170),
+        ),
         (
             &right,
             "mean_max_activity",
