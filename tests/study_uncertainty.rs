@@ -16,7 +16,7 @@ use egui_kittest::kittest::Queryable;
 use poolside::model::quality::{Quality, Verdict};
 use poolside::run::layout::SIGNALS_FILE;
 use poolside::run::results::{FigureSpread, Results, Uncertainty};
-use poolside::run::store::{RunMeta, RunStatus, Signals};
+use poolside::run::store::{RunMeta, RunStatus};
 use poolside::sim::swimmer::Technique;
 use poolside::study::BaseRun;
 use poolside::study::uncertainty::{
@@ -190,9 +190,10 @@ fn lines_read_value_plus_minus_sd_with_n() {
         l.contains(&"mean thrust 39.8 ± 0.6 N (N=20)".to_string()),
         "{l:?}"
     );
-    // An SD below the figure's decimals keeps one significant digit.
+    // An SD below the figure's decimals keeps one significant digit, and
+    // the value is written to the same digit.
     assert!(
-        l.contains(&"Strouhal number 0.95 ± 0.004 (N=20)".to_string()),
+        l.contains(&"Strouhal number 0.950 ± 0.004 (N=20)".to_string()),
         "{l:?}"
     );
     assert!(
@@ -212,16 +213,7 @@ fn lines_read_value_plus_minus_sd_with_n() {
 fn run_with_results(root: &Path) -> PathBuf {
     let dir = root.join("2026-01-01_s").join("R-unc");
     std::fs::create_dir_all(&dir).unwrap();
-    let (n, t, vel, d) = ui_helpers::swim_trace(1.8, 0.0);
-    let sig = Signals {
-        line_m: d.clone(),
-        distance_m: d,
-        velocity_m_s: vel,
-        force_n: [vec![10.0; n], vec![10.0; n], vec![10.0; n]],
-        force_total_n: vec![30.0; n],
-        led: t.iter().map(|&x| (101.0..101.3).contains(&x)).collect(),
-        t_s: t,
-    };
+    let sig = ui_helpers::swim_signals(1.8, 0.0, Some(1.0));
     sig.write(&dir.join(SIGNALS_FILE)).unwrap();
     RunMeta {
         run_id: "R-unc".into(),

@@ -13,7 +13,7 @@ use egui_kittest::kittest::Queryable;
 use poolside::acquisition::units::{DEFAULT_G_M_S2, ForceCalibration, Verification};
 use poolside::run::layout::SIGNALS_FILE;
 use poolside::run::state::RunState;
-use poolside::run::store::{RunMeta, RunStatus, Signals, SyncCheck};
+use poolside::run::store::{RunMeta, RunStatus, SyncCheck};
 use poolside::station::controller::CalibrationOutcome;
 use poolside::ui::app::{App, Tab};
 use poolside::ui::calibration::Stage;
@@ -273,19 +273,7 @@ fn wizard_shows_the_exact_figures_of_the_issue() {
 fn synthetic_run(session: &Path, name: &str, v: f64, led_at: f64) -> PathBuf {
     let dir = session.join(name);
     std::fs::create_dir_all(&dir).unwrap();
-    let (n, t, vel, d) = ui_helpers::swim_trace(v, 0.0);
-    let sig = Signals {
-        line_m: d.clone(),
-        distance_m: d,
-        velocity_m_s: vel,
-        force_n: [vec![10.0; n], vec![10.0; n], vec![10.0; n]],
-        force_total_n: vec![30.0; n],
-        led: t
-            .iter()
-            .map(|&x| x >= 100.0 + led_at && x < 100.3 + led_at)
-            .collect(),
-        t_s: t,
-    };
+    let sig = ui_helpers::swim_signals(v, 0.0, Some(led_at));
     sig.write(&dir.join(SIGNALS_FILE)).unwrap();
     let meta = RunMeta {
         run_id: name.into(),

@@ -16,7 +16,7 @@ use egui_kittest::kittest::{NodeT, Queryable};
 use poolside::run::layout::SIGNALS_FILE;
 use poolside::run::results::{KickRow, Results};
 use poolside::run::state::{RunAction, RunState};
-use poolside::run::store::{RunMeta, RunStatus, Signals, SyncCheck};
+use poolside::run::store::{RunMeta, RunStatus, SyncCheck};
 use poolside::ui::app::{App, Tab};
 use poolside::ui::rig::ImuStatus;
 use poolside::ui::settings::Settings;
@@ -275,16 +275,7 @@ fn clock_fit_and_sync_show_their_grade() {
 fn synthetic_run(session: &Path, name: &str, v: f64, number: u32) -> PathBuf {
     let dir = session.join(name);
     std::fs::create_dir_all(&dir).unwrap();
-    let (n, t, vel, d) = ui_helpers::swim_trace(v, 0.0);
-    let sig = Signals {
-        line_m: d.clone(),
-        distance_m: d,
-        velocity_m_s: vel,
-        force_n: [vec![10.0; n], vec![10.0; n], vec![10.0; n]],
-        force_total_n: vec![30.0; n],
-        led: t.iter().map(|&x| (101.0..101.3).contains(&x)).collect(),
-        t_s: t,
-    };
+    let sig = ui_helpers::swim_signals(v, 0.0, Some(1.0));
     sig.write(&dir.join(SIGNALS_FILE)).unwrap();
     let meta = RunMeta {
         run_id: name.into(),

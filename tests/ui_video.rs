@@ -15,7 +15,7 @@ use egui::accesskit::Role;
 use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use poolside::run::layout::SIGNALS_FILE;
-use poolside::run::store::{RunMeta, RunStatus, Signals, SyncCheck};
+use poolside::run::store::{RunMeta, RunStatus, SyncCheck};
 use poolside::ui::app::{App, Tab};
 use poolside::ui::compare::{AlignOn, Layout};
 use poolside::ui::settings::Settings;
@@ -59,19 +59,7 @@ fn run_with_video(
     use poolside::video::avi::AviWriter;
     let dir = root.join(SESSION).join(name);
     std::fs::create_dir_all(&dir).unwrap();
-    let (n, t, vel, d) = ui_helpers::swim_trace(1.8, phase_s);
-    let sig = Signals {
-        line_m: d.clone(),
-        distance_m: d,
-        velocity_m_s: vel,
-        force_n: [vec![10.0; n], vec![10.0; n], vec![10.0; n]],
-        force_total_n: vec![30.0; n],
-        led: t
-            .iter()
-            .map(|&x| x >= 100.0 + led_at && x < 100.3 + led_at)
-            .collect(),
-        t_s: t,
-    };
+    let sig = ui_helpers::swim_signals(1.8, phase_s, Some(led_at));
     sig.write(&dir.join(SIGNALS_FILE)).unwrap();
     let mut w = AviWriter::create(&dir.join("video.avi"), 64, 48, 50, 1).unwrap();
     let mut csv = String::from("frame,camera_index,t_s\n");

@@ -514,15 +514,9 @@ impl Results {
                 reason,
             };
         }
-        let scale = if f == Figure::PropulsiveEfficiency {
-            100.0
-        } else {
-            1.0
-        };
-        let d = f.decimals();
         let text = self
             .value(f)
-            .map(|x| format!("{:.d$}", x * scale))
+            .map(|x| format!("{:.d$}", display_scale(f) * x, d = f.decimals()))
             .unwrap_or_else(|| NOT_SHOWN.into());
         Shown {
             text,
@@ -543,21 +537,19 @@ impl Results {
         s.sd.filter(|x| x.is_finite()).map(|sd| (sd, s.n))
     }
 
-    /// "± 0.6" in the figure's display unit (η_P in %), at the figure's
-    /// decimals, or with one significant digit where those would round the
-    /// SD to zero; None where [`spread`](Self::spread) is.
-    pub fn show_spread(&self, f: Figure) -> Option<String> {
+    /// The value and its "± 0.6" in the figure's display unit (η_P in %),
+    /// both at the figure's decimals, or at the SD's first significant
+    /// digit where those would round it to zero ("0.370 ± 0.004", as a
+    /// measurement is written); None where [`spread`](Self::spread) is.
+    pub fn show_with_spread(&self, f: Figure) -> Option<(String, String)> {
         let (sd, _) = self.spread(f)?;
-        let x = if f == Figure::PropulsiveEfficiency {
-            sd * 100.0
-        } else {
-            sd
-        };
+        let x = self.value(f)? * display_scale(f);
+        let sd = sd * display_scale(f);
         let mut d = f.decimals();
-        if x > 0.0 && x < 0.5 * 10f64.powi(-(d as i32)) {
-            d = ((-x.log10()).floor() as usize + 1).min(6);
+        if sd > 0.0 && sd < 0.5 * 10f64.powi(-(d as i32)) {
+            d = ((-sd.log10()).floor() as usize + 1).min(6);
         }
-        Some(format!("± {x:.d$}"))
+        Some((format!("{x:.d$}"), format!("± {sd:.d$}")))
     }
 
     /// Mean ± sd over the kicks of a per-kick figure, with the count; None
@@ -876,5 +868,14 @@ mod tests {
         }
         let newer = Results::from_slice(br#"{"schema_version": 99}"#, "n.json").unwrap_err();
         assert!(newer.to_string().contains("newer"), "{newer}");
+    }
+}
+
+/// SI to display unit: η_P is shown in %.
+fn display_scale(f: Figure) -> f64 {
+    if f == Figure::PropulsiveEfficiency {
+        100.0
+    } else {
+        1.0
     }
 }

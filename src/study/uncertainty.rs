@@ -505,15 +505,11 @@ pub fn lines(r: &Results) -> Vec<String> {
     let mut out: Vec<String> = Figure::HEADLINE
         .iter()
         .filter_map(|&f| {
-            let pm = r.show_spread(f)?;
+            let (x, pm) = r.show_with_spread(f)?;
             let (_, n) = r.spread(f)?;
             let unit = f.unit();
             let sep = if unit.is_empty() { "" } else { " " };
-            Some(format!(
-                "{} {} {pm}{sep}{unit} (N={n})",
-                f.label(),
-                r.show(f).text
-            ))
+            Some(format!("{} {x} {pm}{sep}{unit} (N={n})", f.label()))
         })
         .collect();
     out.push(format!(

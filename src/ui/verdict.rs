@@ -45,8 +45,8 @@ pub fn badge(ui: &mut egui::Ui, r: &Results) -> egui::Response {
 pub fn figure_text(r: &Results, f: Figure) -> (String, Verdict, String) {
     let s = r.show(f);
     // The Monte Carlo's SD where the result has one (`study::uncertainty`).
-    let value = match r.show_spread(f) {
-        Some(pm) if s.text != crate::run::results::NOT_SHOWN => format!("{} {pm}", s.text),
+    let value = match r.show_with_spread(f) {
+        Some((x, pm)) if s.text != crate::run::results::NOT_SHOWN => format!("{x} {pm}"),
         _ => s.text.clone(),
     };
     let text = if s.text == crate::run::results::NOT_SHOWN || f.unit().is_empty() {

@@ -78,3 +78,29 @@ pub fn swim_trace(v: f64, phase_s: f64) -> (usize, Vec<f64>, Vec<f64>, Vec<f64>)
     }
     (n, t, vel, d)
 }
+
+/// The signals of [`swim_trace`]: 10 N on each force block and, when
+/// `led_from_s` is given, a 0.3 s LED flash that many seconds after 100 s.
+pub fn swim_signals(
+    v: f64,
+    phase_s: f64,
+    led_from_s: Option<f64>,
+) -> poolside::run::store::Signals {
+    let (n, t, vel, d) = swim_trace(v, phase_s);
+    let led = match led_from_s {
+        Some(at) => t
+            .iter()
+            .map(|&x| x >= 100.0 + at && x < 100.3 + at)
+            .collect(),
+        None => vec![false; n],
+    };
+    poolside::run::store::Signals {
+        line_m: d.clone(),
+        distance_m: d,
+        velocity_m_s: vel,
+        force_n: [vec![10.0; n], vec![10.0; n], vec![10.0; n]],
+        force_total_n: vec![30.0; n],
+        led,
+        t_s: t,
+    }
+}
