@@ -774,6 +774,15 @@ impl Results {
     }
 }
 
+/// SI to display unit: η_P is shown in %.
+fn display_scale(f: Figure) -> f64 {
+    if f == Figure::PropulsiveEfficiency {
+        100.0
+    } else {
+        1.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -868,14 +877,5 @@ mod tests {
         }
         let newer = Results::from_slice(br#"{"schema_version": 99}"#, "n.json").unwrap_err();
         assert!(newer.to_string().contains("newer"), "{newer}");
-    }
-}
-
-/// SI to display unit: η_P is shown in %.
-fn display_scale(f: Figure) -> f64 {
-    if f == Figure::PropulsiveEfficiency {
-        100.0
-    } else {
-        1.0
     }
 }
