@@ -3,7 +3,8 @@
 # run recorded headless into an earlier session (and solved), then the app's
 # scripted walk-through (calibration, three runs button by button, feedback
 # with the solver's results, overlay, runs and the athlete's trend, Compare
-# side by side and superimposed, drawings on the video, athlete screen)
+# side by side and superimposed, drawings on the video, athlete screen, a
+# short study from the Studies tab)
 # under Xvfb, at 1280×800 (docs/screenshots/) and 1920×1080
 # (docs/screenshots/1920x1080/); the exported figure and the PDF report's
 # page beside them.
@@ -36,6 +37,8 @@ for size in ${SIZES:-1280x800 1920x1080}; do
     pdf=$(ls "$DATA"/exports/*_report.pdf | head -1)
     if command -v pdftoppm >/dev/null; then
       pdftoppm -png -r 60 -singlefile "$pdf" "$OUT/export-report"
+    else
+      echo "pdftoppm not found (apt-get install poppler-utils): $OUT/export-report.png not refreshed" >&2
     fi
   fi
   echo "$size: data in $DATA; screenshots in $dir"

@@ -363,7 +363,11 @@ impl poolside::study::Study for Tiny {
         dir: &Path,
     ) -> Result<String, poolside::study::StudyError> {
         let sum: f64 = done.iter().map(|e| e.outputs["x"]).sum();
-        let text = format!("tiny: {} evaluations, sum {sum}", done.len());
+        // A table as the real studies write them, to see it drawn as one.
+        let text = format!(
+            "# Tiny study\n\n| case | T\u{304} [N] |\n|---|---|\n| **sum of x** | {sum} |\n\ntiny: {} evaluations, sum {sum}",
+            done.len()
+        );
         std::fs::write(dir.join("summary.md"), &text).unwrap();
         Ok(text)
     }
@@ -371,7 +375,7 @@ impl poolside::study::Study for Tiny {
 
 /// The Studies tab renders its kinds, Start runs a study in the
 /// background, its progress reaches 5 of 5 and the summary (sum 0+…+4 =
-/// 10) is shown.
+/// 10) is shown, its table as a grid.
 #[test]
 fn the_studies_tab_starts_a_study_and_shows_its_summary() {
     use poolside::ui::studies::StudyKind;
@@ -400,11 +404,18 @@ fn the_studies_tab_starts_a_study_and_shows_its_summary() {
     ui_helpers::wait(&mut h, "the study", 20.0, |a| a.studies.outcome.is_some());
     let p = h.state().studies.progress.clone().expect("progress");
     assert_eq!((p.done, p.budget), (5, Some(5)));
-    assert_eq!(
-        h.state().studies.outcome,
-        Some(Ok("tiny: 5 evaluations, sum 10".into()))
+    let summary = h.state().studies.outcome.clone().unwrap().unwrap();
+    assert!(
+        summary.ends_with("tiny: 5 evaluations, sum 10"),
+        "{summary}"
     );
     assert!(h.query_by_label("tiny: 5 evaluations, sum 10").is_some());
+    // The summary's markdown drawn: a heading, the table as a grid with
+    // its cells (bold marks gone, T̄ spelled out for the font), no pipes.
+    assert!(h.query_by_label("Tiny study").is_some());
+    assert!(h.query_by_label("mean T [N]").is_some());
+    assert!(h.query_by_label("sum of x").is_some());
+    assert_eq!(h.query_all_by_label_contains("|").count(), 0);
     assert!(root.join("tiny-study").join("summary.md").exists());
     // The runner's folder: one file per evaluation and the table.
     assert!(root.join("tiny-study").join("evaluations.csv").exists());

@@ -321,6 +321,18 @@ impl StudiesState {
         }
     }
 
+    /// Starts `req` in the background, clearing the last outcome (the
+    /// Start button; the walk-through).
+    pub fn start(&mut self, kind: &StudyKind, req: StudyRequest, ctx: &egui::Context) {
+        self.progress = None;
+        self.outcome = None;
+        self.figures.clear();
+        match start(kind, req, ctx) {
+            Ok(h) => self.running = Some(h),
+            Err(e) => self.outcome = Some(Err(e)),
+        }
+    }
+
     /// The options of the kind picked (as typed, or its defaults).
     fn flags_of(&mut self, kind: &StudyKind) -> &mut String {
         self.flags
@@ -429,9 +441,6 @@ pub fn show(ui: &mut egui::Ui, st: &mut StudiesState, run: Option<&Path>) {
             .on_hover_text("a stopped study in the same folder, with the same options, resumes")
             .clicked()
         {
-            st.progress = None;
-            st.outcome = None;
-            st.figures.clear();
             let req = StudyRequest {
                 kind: kind.name.clone(),
                 base_dir: base.clone(),
@@ -439,10 +448,7 @@ pub fn show(ui: &mut egui::Ui, st: &mut StudiesState, run: Option<&Path>) {
                 seed: st.seed,
                 out_dir: out.clone(),
             };
-            match start(&kind, req, &ctx) {
-                Ok(h) => st.running = Some(h),
-                Err(e) => st.outcome = Some(Err(e)),
-            }
+            st.start(&kind, req, &ctx);
         }
         if let Some(h) = &st.running
             && ui.button("Stop").clicked()
@@ -496,7 +502,7 @@ pub fn show(ui: &mut egui::Ui, st: &mut StudiesState, run: Option<&Path>) {
             egui::ScrollArea::vertical()
                 .id_salt("study-result")
                 .show(ui, |ui| {
-                    ui.add(egui::Label::new(egui::RichText::new(summary).monospace()).wrap());
+                    summary_view(ui, summary);
                     for (name, tex) in &st.figures {
                         ui.strong(name);
                         let size = tex.size_vec2();
@@ -505,5 +511,72 @@ pub fn show(ui: &mut egui::Ui, st: &mut StudiesState, run: Option<&Path>) {
                     }
                 });
         }
+    }
+}
+
+/// A study's `summary.md` as the tab shows it: headings, paragraphs and
+/// bullets as text, tables as grids (the Monte Carlo's has nine columns,
+/// unreadable as raw pipes); image links are left out, the figures follow.
+fn summary_view(ui: &mut egui::Ui, md: &str) {
+    // The UI font has no combining macron: "T̄" would read as T.
+    let md = md.replace("T\u{304}", "mean T");
+    let plain = |s: &str| s.replace("**", "").replace('`', "");
+    let lines: Vec<&str> = md.lines().collect();
+    let mut i = 0;
+    let mut table_no = 0;
+    while i < lines.len() {
+        let line = lines[i].trim_end();
+        if line.starts_with('|') {
+            let start = i;
+            while i < lines.len() && lines[i].trim_start().starts_with('|') {
+                i += 1;
+            }
+            let rows: Vec<Vec<String>> = lines[start..i]
+                .iter()
+                .map(|l| {
+                    let l = l.trim().trim_start_matches('|').trim_end_matches('|');
+                    l.split('|').map(|c| plain(c.trim())).collect()
+                })
+                .filter(|cells: &Vec<String>| {
+                    !cells
+                        .iter()
+                        .all(|c| !c.is_empty() && c.chars().all(|ch| matches!(ch, '-' | ':')))
+                })
+                .collect();
+            table_no += 1;
+            egui::ScrollArea::horizontal()
+                .id_salt(("study-table", table_no))
+                .show(ui, |ui| {
+                    egui::Grid::new(("study-grid", table_no))
+                        .striped(true)
+                        .show(ui, |ui| {
+                            for (r, cells) in rows.iter().enumerate() {
+                                for c in cells {
+                                    if r == 0 {
+                                        ui.strong(c);
+                                    } else {
+                                        ui.label(c);
+                                    }
+                                }
+                                ui.end_row();
+                            }
+                        });
+                });
+            ui.add_space(6.0);
+            continue;
+        }
+        if let Some(h) = line.strip_prefix("# ") {
+            ui.heading(plain(h));
+        } else if let Some(h) = line.strip_prefix("## ").or(line.strip_prefix("### ")) {
+            ui.strong(plain(h));
+        } else if line.starts_with("![") {
+        } else if let Some(b) = line.strip_prefix("- ") {
+            ui.add(egui::Label::new(format!("• {}", plain(b))).wrap());
+        } else if line.trim().is_empty() {
+            ui.add_space(4.0);
+        } else {
+            ui.add(egui::Label::new(plain(line)).wrap());
+        }
+        i += 1;
     }
 }

@@ -324,7 +324,26 @@ pub fn step(app: &mut App) {
             shot(app, "athlete", root);
             next(app);
         }
-        27 if el > 2.0 => {
+        // A short Monte Carlo on the last run from the Studies tab, to its
+        // summary and figure.
+        27 if el > 1.0 => {
+            app.athlete.open = false;
+            app.tab = Tab::Studies;
+            start_study(app);
+            next(app);
+        }
+        28 if (app.studies.running.is_none() && app.studies.outcome.is_some() && el > 1.5)
+            || el > 180.0 =>
+        {
+            match &app.studies.outcome {
+                Some(Ok(_)) => eprintln!("walkthrough: study done"),
+                Some(Err(e)) => eprintln!("walkthrough: study failed: {e}"),
+                None => eprintln!("walkthrough: study still running after 180 s"),
+            }
+            shot(app, "studies", root);
+            next(app);
+        }
+        29 if el > 2.0 => {
             eprintln!("{}", app.report_timing());
             app.ctx()
                 .send_viewport_cmd_to(root, egui::ViewportCommand::Close);
@@ -332,6 +351,33 @@ pub fn step(app: &mut App) {
         }
         _ => {}
     }
+}
+
+/// Starts a five-repetition Monte Carlo of the feedback run, as a user
+/// would by picking it and typing the option on the Studies tab.
+fn start_study(app: &mut App) {
+    use super::studies::StudyRequest;
+    let Some(base) = app.feedback.run.as_ref().map(|r| r.dir.clone()) else {
+        eprintln!("walkthrough: no run for the study");
+        return;
+    };
+    let st = &mut app.studies;
+    let Some(pick) = st.kinds.iter().position(|k| k.name == "montecarlo") else {
+        return;
+    };
+    st.pick = pick;
+    let kind = st.kinds[pick].clone();
+    let flags = "--repetitions 5".to_string();
+    st.flags.insert(kind.name.clone(), flags.clone());
+    let req = StudyRequest {
+        kind: kind.name.clone(),
+        out_dir: base.join("studies").join(&kind.name),
+        base_dir: base,
+        flags,
+        seed: st.seed,
+    };
+    let ctx = app.ctx().clone();
+    app.studies.start(&kind, req, &ctx);
 }
 
 /// Places an angle at hip–knee–ankle and a line ankle–knee from the
