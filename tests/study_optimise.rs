@@ -322,7 +322,24 @@ fn the_base_coefficients_give_the_base_run_back() {
             base: base.clone(),
             params,
             objectives: objectives.clone(),
+            drag: None,
+            reject_invalid: false,
         };
+        // With invalid kicks rejected, an invalid evaluation has no
+        // objectives (it counts as failed); the same one kept has them.
+        let mut bad = rebase.clone();
+        bad.verdict = "invalid".into();
+        assert!(p.objectives_of(&bad).is_some());
+        let strict = SwimmerProblem {
+            base: base.clone(),
+            params: p.params.clone(),
+            objectives: objectives.clone(),
+            drag: None,
+            reject_invalid: true,
+        };
+        assert!(strict.objectives_of(&bad).is_none());
+        bad.verdict = "questionable".into();
+        assert!(strict.objectives_of(&bad).is_some());
         let e = p.solve_task(&poolside::study::Task {
             inputs: p.inputs(&x),
             ..Default::default()
@@ -429,6 +446,63 @@ fn a_short_study_on_the_virtual_swimmer_produces_fronts_and_figures() {
     assert_eq!(kin.len(), 4);
     assert_eq!(kin[0].0, "base");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `velocity: iterate` (the thesis's ch. 7, "estimated in the same manner
+/// as described in Chapter 5"): each kick is solved at the speed at which
+/// the base's drag (eq. 5.1, `C_D·S` fixed) equals its mean thrust, so
+/// T̄/V̄² is the base's for every solved kick. Tolerance 0.5 %: the
+/// iteration stops within 0.003 m/s (0.16 % of V̄, about 0.5 % of T̄/V̄²),
+/// while at the base's speed these kicks' T̄/V̄² spread by factors.
+#[test]
+fn with_the_speed_iterated_every_kick_is_at_its_drag_balance() {
+    let base = virtual_base(false);
+    let (bf, _) = base.figures();
+    let (t0, v0) = (bf["mean_thrust_n"], bf["mean_velocity_m_s"]);
+    let settings = serde_json::json!({
+        "objectives": ["max:mean_thrust_n", "min:work_out_j"],
+        "initial": 6, "evaluations": 6, "nsga2_evaluations": 0,
+        "velocity": "iterate",
+    });
+    let st = OptimiseStudy::from_settings(settings, base.clone(), 3).unwrap();
+    let done = run_study(&st);
+    let ok: Vec<&Evaluation> = done.iter().filter(|e| e.error.is_none()).collect();
+    assert!(
+        ok.len() >= 4,
+        "{} of 6 solved: {:?}",
+        ok.len(),
+        done.iter().map(|e| &e.error).collect::<Vec<_>>()
+    );
+    let mut moved = 0;
+    for e in &ok {
+        let (t, v) = (e.outputs["mean_thrust_n"], e.outputs["mean_velocity_m_s"]);
+        assert!(e.outputs["velocity_iterations"] >= 1.0);
+        let r = (t / (v * v)) / (t0 / (v0 * v0));
+        println!(
+            "T̄ {t:.1} N at {v:.3} m/s after {} iterations: T̄/V̄² = {r:.6} × the base's",
+            e.outputs["velocity_iterations"]
+        );
+        assert!((r - 1.0).abs() < 0.005, "T̄ {t} N at {v} m/s: ratio {r}");
+        if (v - v0).abs() > 0.05 {
+            moved += 1;
+        }
+    }
+    assert!(moved >= 2, "the kicks' speeds barely moved from {v0} m/s");
+    // At the base's speed the same kicks are far from that balance.
+    let held = serde_json::json!({
+        "objectives": ["max:mean_thrust_n", "min:work_out_j"],
+        "initial": 6, "evaluations": 6, "nsga2_evaluations": 0,
+    });
+    let st = OptimiseStudy::from_settings(held, base, 3).unwrap();
+    let spread = run_study(&st)
+        .iter()
+        .filter(|e| e.error.is_none())
+        .map(|e| (e.outputs["mean_thrust_n"] / t0 - 1.0).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        spread > 0.1,
+        "the held-speed kicks' thrust spread only {spread}"
+    );
 }
 
 #[test]

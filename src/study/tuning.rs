@@ -356,6 +356,19 @@ pub fn iterate_velocity(
     drag: &Drag,
     s: IterationSettings,
 ) -> VelocityIteration {
+    iterate_velocity_of(drag, s, |v| tuned_input(base, kin, v, false))
+}
+
+/// The same iteration for any kinematics: `input_at(v)` is the solver
+/// input at the constant speed `v` (muscles off: the thrust is Lighthill's,
+/// from the kinematics and the speed alone). Also the optimisation's
+/// `--velocity iterate` (thesis §7.2: "estimated in the same manner as
+/// described in Chapter 5").
+pub fn iterate_velocity_of(
+    drag: &Drag,
+    s: IterationSettings,
+    input_at: impl Fn(f64) -> SolveInput,
+) -> VelocityIteration {
     let mut v = drag.base_velocity_m_s;
     let mut it = VelocityIteration {
         velocity_m_s: v,
@@ -367,7 +380,7 @@ pub fn iterate_velocity(
     };
     for i in 1..=s.max_iterations {
         it.iterations = i;
-        let out = match solve_chain(&tuned_input(base, kin, v, false)) {
+        let out = match solve_chain(&input_at(v)) {
             Ok(o) => o,
             Err(e) => {
                 it.failure = Some(format!("the solve at {v:.4} m/s failed: {e}"));

@@ -324,15 +324,26 @@ pub fn step(app: &mut App) {
             shot(app, "athlete", root);
             next(app);
         }
-        // A short Monte Carlo on the last run from the Studies tab, to its
-        // summary and figure.
+        // Digitising the last run by hand: the cursor frame's points
+        // clicked at the tracked markers, the last two still to set.
         27 if el > 1.0 => {
             app.athlete.open = false;
+            app.tab = Tab::Digitise;
+            digitise_at_cursor(app);
+            next(app);
+        }
+        28 if el > 2.0 => {
+            shot(app, "digitise", root);
+            next(app);
+        }
+        // A short Monte Carlo on the last run from the Studies tab, to its
+        // summary and figure.
+        29 if el > 1.0 => {
             app.tab = Tab::Studies;
             start_study(app);
             next(app);
         }
-        28 if (app.studies.running.is_none() && app.studies.outcome.is_some() && el > 1.5)
+        30 if (app.studies.running.is_none() && app.studies.outcome.is_some() && el > 1.5)
             || el > 180.0 =>
         {
             match &app.studies.outcome {
@@ -343,13 +354,47 @@ pub fn step(app: &mut App) {
             shot(app, "studies", root);
             next(app);
         }
-        29 if el > 2.0 => {
+        31 if el > 2.0 => {
             eprintln!("{}", app.report_timing());
             app.ctx()
                 .send_viewport_cmd_to(root, egui::ViewportCommand::Close);
             next(app);
         }
         _ => {}
+    }
+}
+
+/// Opens the feedback run on the Digitise tab at the cursor's frame (mid
+/// run, where the tracker is steady) and clicks its landmarks at the
+/// tracked markers, all but the last two.
+fn digitise_at_cursor(app: &mut App) {
+    use crate::body::Landmark;
+    let Some(run) = app.feedback.run.as_ref() else {
+        eprintln!("walkthrough: no run to digitise");
+        return;
+    };
+    let st = &mut app.digitiser;
+    st.start(run.dir.clone(), &run.frame_t);
+    let Some(tracks) = app.feedback.annotate.tracks.as_ref() else {
+        eprintln!("walkthrough: no tracked markers to digitise at");
+        return;
+    };
+    let cursor_s = app.feedback.traces.cursor_s;
+    let Some(f) = super::rundata::nearest_frame(&run.frame_t, cursor_s) else {
+        return;
+    };
+    st.frame = f;
+    let i = tracks
+        .t_s
+        .partition_point(|&x| x < run.frame_t[f])
+        .min(tracks.frames().saturating_sub(1));
+    for &l in &Landmark::ALL[..Landmark::ALL.len().saturating_sub(2)] {
+        let p = tracks.get(i, l);
+        if p[0].is_finite() && p[1].is_finite() {
+            st.click(p);
+        } else {
+            st.landmark += 1;
+        }
     }
 }
 

@@ -63,6 +63,25 @@ pub struct OptimiseSettings {
     pub mean_half_range_deg: f64,
     pub spread_factor: f64,
     pub min_half_width_deg: f64,
+    /// The swimmer's speed for each kick: `base` (the base run's measured
+    /// speed) or `iterate` (the speed at which the base's drag, eq. 5.1,
+    /// equals the kick's mean thrust, as in ch. 5 and the thesis's ch. 7).
+    pub velocity: SpeedRule,
+    /// Kicks the solver calls `invalid` are kept off the fronts (folders
+    /// written before the option kept them: false).
+    pub reject_invalid: bool,
+}
+
+/// How the optimisation's kicks get their speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedRule {
+    /// The base run's measured speed (what folders written before the
+    /// option did).
+    #[default]
+    Base,
+    /// Iterated against the base's drag until it changes by < 0.003 m/s.
+    Iterate,
 }
 
 impl Default for OptimiseSettings {
@@ -89,6 +108,8 @@ impl Default for OptimiseSettings {
             mean_half_range_deg: b.mean_half_range_deg,
             spread_factor: b.spread_factor,
             min_half_width_deg: b.min_half_width_deg,
+            velocity: SpeedRule::default(),
+            reject_invalid: false,
         }
     }
 }
@@ -138,6 +159,15 @@ pub struct OptimiseArgs {
     /// Least distance of the base's coefficients from a bound, degrees.
     #[arg(long, default_value_t = 2.0)]
     pub min_half_width_deg: f64,
+    /// Each kick's speed: iterate (against the base's drag, eq. 5.1, as the
+    /// thesis did) or base (the base run's measured speed, the kick's thrust
+    /// unbalanced).
+    #[arg(long, default_value = "iterate")]
+    pub velocity: String,
+    /// Keep kicks the solver calls invalid on the fronts (by default they
+    /// count as failed evaluations).
+    #[arg(long)]
+    pub keep_invalid: bool,
 }
 
 impl OptimiseArgs {
@@ -160,6 +190,8 @@ impl OptimiseArgs {
             "mean_half_range_deg": self.mean_half_range_deg,
             "spread_factor": self.spread_factor,
             "min_half_width_deg": self.min_half_width_deg,
+            "velocity": self.velocity,
+            "reject_invalid": !self.keep_invalid,
         })
     }
 }
@@ -270,6 +302,14 @@ impl OptimiseStudy {
             evaluations: s.nsga2_evaluations,
             ..Default::default()
         };
+        let drag = match s.velocity {
+            SpeedRule::Base => None,
+            SpeedRule::Iterate => Some(crate::study::tuning::Drag::from_base(
+                &base,
+                crate::study::tuning::AreaRule::Base,
+            )?),
+        };
+        let reject_invalid = s.reject_invalid;
         Ok(Self {
             settings: s,
             seed,
@@ -277,6 +317,8 @@ impl OptimiseStudy {
                 base,
                 params,
                 objectives,
+                drag,
+                reject_invalid,
             },
             surrogate,
             nsga2,

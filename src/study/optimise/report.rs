@@ -388,6 +388,28 @@ pub fn write(st: &OptimiseStudy, done: &[Evaluation], dir: &Path) -> Result<Stri
         ok(&dir_rows),
         st.settings.nsga2_population
     );
+    let speed = match &st.problem.drag {
+        Some(d) => format!(
+            "each kick's speed iterated until its mean thrust meets the base's drag (eq. 5.1, C_D = {:.3} on S = {:.4} m², from the base's {:.2} N at {:.3} m/s) within 0.003 m/s, as the thesis did; a kick whose iteration fails is a failed evaluation",
+            d.drag_coefficient, d.area_m2, d.base_thrust_n, d.base_velocity_m_s
+        ),
+        None => "every kick solved at the base run's measured speed (--velocity base): its thrust is not balanced against drag".into(),
+    };
+    let _ = writeln!(md, "Speed: {speed}.\n");
+    let invalid = done
+        .iter()
+        .filter(|e| e.error.is_none() && e.verdict == "invalid")
+        .count();
+    let _ = writeln!(
+        md,
+        "Verdicts: {invalid} of the {} solved kicks are invalid by the solver's own checks; {}.\n",
+        done.iter().filter(|e| e.error.is_none()).count(),
+        if st.problem.reject_invalid {
+            "they count as failed evaluations, off the fronts (--keep-invalid keeps them)"
+        } else {
+            "they are on the fronts like any other (reject_invalid is off)"
+        }
+    );
     let secs: f64 = done.iter().map(|e| e.seconds).sum();
     let _ = writeln!(md, "Solve time (sum over evaluations): {secs:.1} s.\n");
     match &cmp {

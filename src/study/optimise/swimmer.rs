@@ -6,6 +6,8 @@
 
 use super::params::FourierParams;
 use super::problem::Problem;
+use crate::model::chain::VelocityInput;
+use crate::study::tuning::{Drag, IterationSettings, iterate_velocity_of};
 use crate::study::{BaseRun, Evaluation, Task};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -83,6 +85,14 @@ pub struct SwimmerProblem {
     pub base: Arc<BaseRun>,
     pub params: FourierParams,
     pub objectives: Vec<Objective>,
+    /// `Some`: each kick's speed is iterated against the base's drag
+    /// (`--velocity iterate`, as the thesis did); `None`: solved at the
+    /// base run's measured speed.
+    pub drag: Option<Drag>,
+    /// Kicks the solver's own checks call `invalid` count as failed: kept
+    /// off the fronts and imputed by the surrogate, so the search does not
+    /// recommend a motion the model itself rejects.
+    pub reject_invalid: bool,
 }
 
 impl SwimmerProblem {
@@ -112,7 +122,27 @@ impl SwimmerProblem {
         match self.point_of(&task.inputs) {
             Some(x) => {
                 let angles = self.params.angles(&x);
-                task.solve(&self.base.input_with_angles(&angles))
+                let input = self.base.input_with_angles(&angles);
+                let Some(drag) = &self.drag else {
+                    return task.solve(&input);
+                };
+                let at = |v: f64, muscles: bool| {
+                    let mut i = input.clone();
+                    i.velocity = VelocityInput::Constant(v);
+                    i.settings.muscles = muscles && input.settings.muscles;
+                    i
+                };
+                let it = iterate_velocity_of(drag, IterationSettings::default(), |v| at(v, false));
+                if !it.converged {
+                    return task.failed(format!(
+                        "the speed iteration: {}",
+                        it.failure.unwrap_or_else(|| "not converged".into())
+                    ));
+                }
+                let mut e = task.solve(&at(it.velocity_m_s, true));
+                e.outputs
+                    .insert("velocity_iterations".into(), it.iterations as f64);
+                e
             }
             None => task.failed("the task has no point of the unit box (u_* inputs)"),
         }
@@ -120,6 +150,9 @@ impl SwimmerProblem {
 
     /// The minimised objectives of an evaluation, `None` if it failed.
     pub fn objectives_of(&self, e: &Evaluation) -> Option<Vec<f64>> {
+        if self.reject_invalid && e.verdict == "invalid" {
+            return None;
+        }
         self.objectives.iter().map(|o| o.of(e)).collect()
     }
 }
