@@ -301,23 +301,39 @@ pub fn virtual_solve_input(
     technique: crate::sim::swimmer::Technique,
     dynamics: crate::sim::swimmer::Dynamics,
 ) -> crate::model::chain::SolveInput {
-    use crate::body::points::{N_POINTS, PointSeries, Units};
-    use crate::model::chain::{SolveInput, SolveSettings, VelocityInput};
-    use crate::sim::swimmer::{SwimmerParams, VirtualSwimmer};
+    use crate::sim::swimmer::{Dynamics, SwimmerParams, VirtualSwimmer};
     let sw = VirtualSwimmer::new(SwimmerParams {
         dynamics,
         ..SwimmerParams::preset(technique, 1)
     });
+    let mut input = truth_solve_input(&sw, 1.0, kicks);
+    input.source = match dynamics {
+        Dynamics::Prescribed => format!("virtual swimmer {technique} (truth)"),
+        Dynamics::Forward => format!("virtual swimmer {technique}, forward dynamics (truth)"),
+    };
+    input
+}
+
+/// A virtual swimmer's true points (50 fps, the camera's rate) from
+/// `t0_s` over `kicks` kicks and its tow-line speed (1 kHz, the DAQ's,
+/// from 0.1 s before), with the default solve settings.
+pub fn truth_solve_input(
+    sw: &crate::sim::swimmer::VirtualSwimmer,
+    t0_s: f64,
+    kicks: usize,
+) -> crate::model::chain::SolveInput {
+    use crate::body::points::{N_POINTS, PointSeries, Units};
+    use crate::model::chain::{SolveInput, SolveSettings, VelocityInput};
     let fps = 50.0;
     let span = (kicks as f64 + 1.2) / sw.params.kick_frequency_hz;
     let n = (span * fps).ceil() as usize;
     let mut k = PointSeries::new(Units::Metres);
     for i in 0..n {
-        let t = 1.0 + i as f64 / fps;
+        let t = t0_s + i as f64 / fps;
         k.push(t, sw.pose(t).points, [1.0; N_POINTS]);
     }
     let vt: Vec<f64> = (0..=((span + 0.2) * 1000.0) as usize)
-        .map(|i| 0.9 + i as f64 * 1e-3)
+        .map(|i| t0_s - 0.1 + i as f64 * 1e-3)
         .collect();
     let vv = vt.iter().map(|&t| sw.velocity_m_s(t)).collect();
     SolveInput {
@@ -327,14 +343,7 @@ pub fn virtual_solve_input(
         mass_kg: Some(sw.params.mass_kg),
         body: crate::model::body::BodyModel::default_model(),
         settings: SolveSettings::default(),
-        source: match dynamics {
-            crate::sim::swimmer::Dynamics::Prescribed => {
-                format!("virtual swimmer {technique} (truth)")
-            }
-            crate::sim::swimmer::Dynamics::Forward => {
-                format!("virtual swimmer {technique}, forward dynamics (truth)")
-            }
-        },
+        source: "virtual swimmer (true points)".into(),
         notes: Vec::new(),
         extra: Vec::new(),
     }

@@ -4,7 +4,6 @@
 //!
 //! Figures: `cargo test --test forward -- --nocapture --include-ignored`.
 
-use poolside::body::points::{N_POINTS, PointSeries, Units};
 use poolside::model::chain::{
     Smoothing, SolveInput, SolveOutput, SolveSettings, VelocityInput, solve_chain,
 };
@@ -179,32 +178,10 @@ fn input_from_truth(
     kicks: usize,
     smoothing: Smoothing,
 ) -> SolveInput {
-    let fps = 50.0;
-    let span = (kicks as f64 + 1.2) / sw.params.kick_frequency_hz;
-    let n = (span * fps).ceil() as usize;
-    let mut k = PointSeries::new(Units::Metres);
-    for i in 0..n {
-        let t = t0 + i as f64 / fps;
-        k.push(t, sw.pose(t).points, [1.0; N_POINTS]);
-    }
-    let vt: Vec<f64> = (0..=((span + 0.2) * 1000.0) as usize)
-        .map(|i| t0 - 0.1 + i as f64 * 1e-3)
-        .collect();
-    let vv = vt.iter().map(|&t| sw.velocity_m_s(t)).collect();
-    SolveInput {
-        kinematics: k,
-        velocity: VelocityInput::Series { t_s: vt, v_m_s: vv },
-        height_m: sw.params.height_m,
-        mass_kg: Some(sw.params.mass_kg),
-        body: poolside::model::body::BodyModel::default_model(),
-        settings: SolveSettings {
-            smoothing,
-            ..Default::default()
-        },
-        source: "forward-simulated swimmer (true points)".into(),
-        notes: Vec::new(),
-        extra: Vec::new(),
-    }
+    let mut input = poolside::demo::truth_solve_input(sw, t0, kicks);
+    input.settings.smoothing = smoothing;
+    input.source = "forward-simulated swimmer (true points)".into();
+    input
 }
 
 /// Linear interpolation of the truth at `t`.
