@@ -260,6 +260,7 @@ pub struct StudiesState {
     pub outcome: Option<Result<String, String>>,
     pub result_dir: Option<PathBuf>,
     figures: Vec<(String, egui::TextureHandle)>,
+    summary_blocks: Vec<Block>,
 }
 
 impl Default for StudiesState {
@@ -277,6 +278,7 @@ impl Default for StudiesState {
             outcome: None,
             result_dir: None,
             figures: Vec::new(),
+            summary_blocks: Vec::new(),
         }
     }
 }
@@ -314,6 +316,7 @@ impl StudiesState {
                         })
                         .collect();
                     self.result_dir = Some(res.dir);
+                    self.summary_blocks = parse_summary(&res.summary);
                     self.outcome = Some(Ok(res.summary));
                 }
                 Err(e) => self.outcome = Some(Err(e)),
@@ -327,6 +330,7 @@ impl StudiesState {
         self.progress = None;
         self.outcome = None;
         self.figures.clear();
+        self.summary_blocks.clear();
         match start(kind, req, ctx) {
             Ok(h) => self.running = Some(h),
             Err(e) => self.outcome = Some(Err(e)),
@@ -495,14 +499,14 @@ pub fn show(ui: &mut egui::Ui, st: &mut StudiesState, run: Option<&Path>) {
         Some(Err(e)) => {
             ui.colored_label(egui::Color32::RED, e);
         }
-        Some(Ok(summary)) => {
+        Some(Ok(_)) => {
             if let Some(d) = &st.result_dir {
                 ui.small(format!("study folder {}", d.display()));
             }
             egui::ScrollArea::vertical()
                 .id_salt("study-result")
                 .show(ui, |ui| {
-                    summary_view(ui, summary);
+                    summary_view(ui, &st.summary_blocks);
                     for (name, tex) in &st.figures {
                         ui.strong(name);
                         let size = tex.size_vec2();
@@ -514,69 +518,106 @@ pub fn show(ui: &mut egui::Ui, st: &mut StudiesState, run: Option<&Path>) {
     }
 }
 
-/// A study's `summary.md` as the tab shows it: headings, paragraphs and
-/// bullets as text, tables as grids (the Monte Carlo's has nine columns,
-/// unreadable as raw pipes); image links are left out, the figures follow.
-fn summary_view(ui: &mut egui::Ui, md: &str) {
+/// One block of a study's `summary.md` as the tab draws it.
+#[derive(Debug, Clone, PartialEq)]
+enum Block {
+    Heading(String),
+    Strong(String),
+    Bullet(String),
+    Text(String),
+    Space,
+    /// Rows of cells, the header first (the `|---|` row left out).
+    Table(Vec<Vec<String>>),
+}
+
+/// Headings, paragraphs and bullets as text, tables as grids (the Monte
+/// Carlo's has nine columns, unreadable as raw pipes); image links left
+/// out, the figures follow. Parsed once, when the study finishes.
+fn parse_summary(md: &str) -> Vec<Block> {
     // The UI font has no combining macron: "T̄" would read as T.
     let md = md.replace("T\u{304}", "mean T");
     let plain = |s: &str| s.replace("**", "").replace('`', "");
-    let lines: Vec<&str> = md.lines().collect();
+    let is_rule = |c: &String| !c.is_empty() && c.chars().all(|ch| matches!(ch, '-' | ':'));
+    let lines: Vec<&str> = md.lines().map(str::trim_end).collect();
+    let mut out = Vec::new();
     let mut i = 0;
-    let mut table_no = 0;
     while i < lines.len() {
-        let line = lines[i].trim_end();
+        let line = lines[i];
+        i += 1;
         if line.starts_with('|') {
-            let start = i;
-            while i < lines.len() && lines[i].trim_start().starts_with('|') {
-                i += 1;
+            let mut rows = Vec::new();
+            for l in std::iter::once(line).chain(
+                lines[i..]
+                    .iter()
+                    .copied()
+                    .take_while(|l| l.trim_start().starts_with('|')),
+            ) {
+                let l = l.trim().trim_start_matches('|').trim_end_matches('|');
+                let cells: Vec<String> = l.split('|').map(|c| plain(c.trim())).collect();
+                if !cells.iter().all(is_rule) {
+                    rows.push(cells);
+                }
             }
-            let rows: Vec<Vec<String>> = lines[start..i]
+            i += lines[i..]
                 .iter()
-                .map(|l| {
-                    let l = l.trim().trim_start_matches('|').trim_end_matches('|');
-                    l.split('|').map(|c| plain(c.trim())).collect()
-                })
-                .filter(|cells: &Vec<String>| {
-                    !cells
-                        .iter()
-                        .all(|c| !c.is_empty() && c.chars().all(|ch| matches!(ch, '-' | ':')))
-                })
-                .collect();
-            table_no += 1;
-            egui::ScrollArea::horizontal()
-                .id_salt(("study-table", table_no))
-                .show(ui, |ui| {
-                    egui::Grid::new(("study-grid", table_no))
-                        .striped(true)
-                        .show(ui, |ui| {
-                            for (r, cells) in rows.iter().enumerate() {
-                                for c in cells {
-                                    if r == 0 {
-                                        ui.strong(c);
-                                    } else {
-                                        ui.label(c);
-                                    }
-                                }
-                                ui.end_row();
-                            }
-                        });
-                });
-            ui.add_space(6.0);
-            continue;
-        }
-        if let Some(h) = line.strip_prefix("# ") {
-            ui.heading(plain(h));
+                .take_while(|l| l.trim_start().starts_with('|'))
+                .count();
+            out.push(Block::Table(rows));
+        } else if let Some(h) = line.strip_prefix("# ") {
+            out.push(Block::Heading(plain(h)));
         } else if let Some(h) = line.strip_prefix("## ").or(line.strip_prefix("### ")) {
-            ui.strong(plain(h));
+            out.push(Block::Strong(plain(h)));
         } else if line.starts_with("![") {
         } else if let Some(b) = line.strip_prefix("- ") {
-            ui.add(egui::Label::new(format!("• {}", plain(b))).wrap());
+            out.push(Block::Bullet(plain(b)));
         } else if line.trim().is_empty() {
-            ui.add_space(4.0);
+            out.push(Block::Space);
         } else {
-            ui.add(egui::Label::new(plain(line)).wrap());
+            out.push(Block::Text(plain(line)));
         }
-        i += 1;
+    }
+    out
+}
+
+fn summary_view(ui: &mut egui::Ui, blocks: &[Block]) {
+    let mut table_no = 0;
+    for b in blocks {
+        match b {
+            Block::Heading(h) => {
+                ui.heading(h);
+            }
+            Block::Strong(h) => {
+                ui.strong(h);
+            }
+            Block::Bullet(t) => {
+                ui.add(egui::Label::new(format!("• {t}")).wrap());
+            }
+            Block::Text(t) => {
+                ui.add(egui::Label::new(t).wrap());
+            }
+            Block::Space => ui.add_space(4.0),
+            Block::Table(rows) => {
+                table_no += 1;
+                egui::ScrollArea::horizontal()
+                    .id_salt(("study-table", table_no))
+                    .show(ui, |ui| {
+                        egui::Grid::new(("study-grid", table_no))
+                            .striped(true)
+                            .show(ui, |ui| {
+                                for (r, cells) in rows.iter().enumerate() {
+                                    for c in cells {
+                                        if r == 0 {
+                                            ui.strong(c);
+                                        } else {
+                                            ui.label(c);
+                                        }
+                                    }
+                                    ui.end_row();
+                                }
+                            });
+                    });
+                ui.add_space(6.0);
+            }
+        }
     }
 }
